@@ -72,7 +72,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=40, help="generated scenarios (without a corpus)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--controllers", default="none,reference,paper")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--spacing", default="35,90", help="generated traffic: min,max spacing in m")
     args = ap.parse_args()
     lo, hi = (float(v) for v in args.spacing.split(","))
@@ -83,29 +83,37 @@ def main() -> None:
     print(f"{len(scns)} {src} scenarios, {n_veh:.1f} vehicles each, horizon {scns[0].horizon:g} s")
     for scn in scns[:1]:
         build_network(scn.world())  # the network build is not part of the figures
+    controllers = args.controllers.split(",")
     with Replayer() as rp, tempfile.TemporaryDirectory() as tmp_dir:
         rp.run(scns[0], "none")  # warm-up: libsumo start
         tmp = Path(tmp_dir)
-        # Best of --repeat: the machine may be shared, the minimum is the honest figure.
-        base = min(bare_sumo(scns, tmp) for _ in range(args.repeat))
-        print(f"bare SUMO stepping: {len(scns) / base:7.2f} scenarios/s")
-        for controller in args.controllers.split(","):
-            verdicts: dict[str, int] = {}
-            best = float("inf")
-            try:
-                for _ in range(args.repeat):
-                    t0 = time.perf_counter()
-                    verdicts = {}
-                    for scn in scns:
-                        v = rp.run(scn, controller)["verdict"]
-                        verdicts[v] = verdicts.get(v, 0) + 1
-                    best = min(best, time.perf_counter() - t0)
-            except ImportError as exc:
-                print(f"{controller:>9}: skipped ({exc})")
-                continue
-            rate, ratio = len(scns) / best, best / base
-            print(f"{controller:>9}: {rate:7.2f} scenarios/s, ratio to bare SUMO {ratio:5.2f}, "
-                  f"verdicts {dict(sorted(verdicts.items()))}")  # fmt: skip
+        # Rounds interleave bare stepping and every controller, so a slow spell of a
+        # shared machine hits all of them alike; the best round of each is reported,
+        # and the ratio is also given per round (median), which drift cannot bias.
+        times: dict[str, list[float]] = {"bare": [], **{c: [] for c in controllers}}
+        verdicts: dict[str, dict[str, int]] = {}
+        for _ in range(args.repeat):
+            times["bare"].append(bare_sumo(scns, tmp))
+            for controller in controllers:
+                t0 = time.perf_counter()
+                counts: dict[str, int] = {}
+                for scn in scns:
+                    v = rp.run(scn, controller)["verdict"]
+                    counts[v] = counts.get(v, 0) + 1
+                times[controller].append(time.perf_counter() - t0)
+                verdicts[controller] = counts
+    base = min(times["bare"])
+    print(f"bare SUMO stepping: {len(scns) / base:7.2f} scenarios/s (load, step; nothing read back)")
+    for controller in controllers:
+        best = min(times[controller])
+        per_round = sorted(c / b for c, b in zip(times[controller], times["bare"], strict=True))
+        median = per_round[len(per_round) // 2]
+        vs_none = ""
+        if controller != "none" and "none" in times:
+            vs_none = f", ratio to replay without controller {best / min(times['none']):5.2f}"
+        counts = dict(sorted(verdicts[controller].items()))
+        print(f"{controller:>9}: {len(scns) / best:7.2f} scenarios/s, ratio to bare SUMO {best / base:5.2f}"
+              f" (median of rounds {median:5.2f}){vs_none}, verdicts {counts}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ keeps that mapping continuous (internal junction lanes would have lengths of the
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.metadata
 import os
@@ -197,6 +198,7 @@ def netconvert_binary() -> str:
     return sumolib.checkBinary("netconvert")
 
 
+@functools.cache
 def sumo_version() -> str:
     try:
         return importlib.metadata.version("eclipse-sumo")

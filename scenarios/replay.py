@@ -10,6 +10,7 @@ the ramp / acceleration / mainline edges are measured like any other.
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 from bisect import bisect_right
@@ -126,6 +127,15 @@ class _Track:
     requested: bool = False
     changed: bool = False
     last_cmd: float | None = None
+    # Per-step samples from step ``k0`` on (``sample``): the replay's inner loop then
+    # indexes lists instead of evaluating pieces.
+    k0: int = 0
+    px: list[float] = field(default_factory=list)
+    pv: list[float] = field(default_factory=list)
+    lane_k: int | None = None  # first step index on ``to_lane``
+    li_from: int = 0
+    li_to: int = 0
+    k_switch: int = 1 << 62  # lane_k, or never
 
     def state(self, t: float) -> tuple[float, float]:
         rel = t - self.t_dec
@@ -133,13 +143,35 @@ class _Track:
         tau = rel - self.starts[i]
         return self.xs[i] + self.vs[i] * tau + 0.5 * self.accs[i] * tau * tau, self.vs[i] + self.accs[i] * tau
 
+    def sample(self, k0: int, k_end: int, dt: float) -> None:
+        """Planned position and commanded speed (>= 0: a negative speed would hand
+        control back to SUMO) at every step time k * dt, k0 <= k <= k_end."""
+        import numpy as np
+
+        t = np.arange(k0, k_end + 1) * dt
+        rel = t - self.t_dec
+        i = np.maximum(np.searchsorted(np.asarray(self.starts), rel + EPS_T, side="right") - 1, 0)
+        tau = rel - np.asarray(self.starts)[i]
+        v0, a = np.asarray(self.vs)[i], np.asarray(self.accs)[i]
+        self.k0 = k0
+        self.px = (np.asarray(self.xs)[i] + v0 * tau + 0.5 * a * tau * tau).tolist()
+        self.pv = np.maximum(v0 + a * tau, 0.0).tolist()
+        self.li_from = LANES.index(self.lane)
+        self.li_to = self.li_from if self.to_lane is None else LANES.index(self.to_lane)
+        if self.lane_change is not None and self.to_lane is not None:
+            self.lane_k = self.k_switch = max(k0, math.ceil((self.lane_change - EPS_T) / dt))
+
     def lane_at(self, t: float) -> str:
         if self.lane_change is not None and self.to_lane is not None and t + EPS_T >= self.lane_change:
             return self.to_lane
         return self.lane
 
 
-def _tracks(plan: Plan, t_dec: float, v_max: float) -> dict[str, _Track]:
+def _tracks(
+    plan: Plan, t_dec: float, v_max: float, steps: tuple[int, int, float] | None = None
+) -> dict[str, _Track]:
+    """Tracks of the planned vehicles; ``steps`` = (k0, k_end, dt) also samples them
+    at every step in [k0, k_end] (``_Track.sample``)."""
     out: dict[str, _Track] = {}
     for vp in plan.vehicles:
         pieces = vp.traj.clamped(FLOAT, v_max).pieces(FLOAT)
@@ -155,6 +187,8 @@ def _tracks(plan: Plan, t_dec: float, v_max: float) -> dict[str, _Track]:
             to_lane=vp.to_lane,
             lane_change=lc,
         )
+        if steps is not None:
+            out[vp.id].sample(*steps)
     return out
 
 
@@ -175,7 +209,7 @@ class _Metrics:
     lengths: dict[str, float]
     brake_dv: dict[str, float]  # speed change per step beyond the comfort decel
     target: str
-    prev_res: dict[str, dict[int, Any]] = field(default_factory=dict)
+    prev_v: dict[str, float] = field(default_factory=dict)
     min_gap: tuple[float, float, str, str] | None = None
     open_viol: dict[tuple[str, str], list[Any]] = field(default_factory=dict)
     violations: list[dict[str, Any]] = field(default_factory=list)
@@ -186,33 +220,37 @@ class _Metrics:
     lane_failures: set[str] = field(default_factory=set)
     merge: tuple[float, float] | None = None
 
-    def measure(self, t: float, res: dict[str, dict[int, Any]], tracks: dict[str, _Track]) -> None:
-        # Locals and literal keys: this loop is most of the replay's per-step cost.
-        lane_map, brake_dv, prev_res = self.lane_map, self.brake_dv, self.prev_res
+    def measure(self, k: int, t: float, res: dict[str, dict[int, Any]], tracks: dict[str, _Track]) -> None:
+        # One pass, locals and literal keys: this loop is most of the replay's
+        # per-step cost over bare SUMO stepping.
+        lane_map, brake_dv, prev_v = self.lane_map, self.brake_dv, self.prev_v
         LANE, POS, SPEED = _LANE, _POS, _SPEED  # noqa: N806
         rows: tuple[list[tuple[float, str]], ...] = ([], [], [])
+        div = self.divergence
         for vid, r in res.items():
             li, off = lane_map[r[LANE]]
-            rows[li].append((r[POS] + off, vid))
-            prev = prev_res.get(vid)
-            if prev is not None and r[SPEED] - prev[SPEED] < brake_dv[vid]:
-                self._brake(vid, t, (prev[SPEED] - r[SPEED]) / self.dt)
-        self.prev_res = res
+            x = r[POS] + off
+            rows[li].append((x, vid))
+            v = r[SPEED]
+            pv = prev_v.get(vid)
+            if pv is not None and v - pv < brake_dv[vid]:
+                self._brake(vid, t, (pv - v) / self.dt)
+            prev_v[vid] = v
+            tr = tracks.get(vid)
+            if tr is not None:
+                d = x - tr.px[k - tr.k0]
+                if d > div or -d > div:
+                    div = abs(d)
+                # At the decision instant itself a lane change cannot have happened yet.
+                if li != (tr.li_to if k >= tr.k_switch else tr.li_from) and k > tr.k0:
+                    self.lane_failures.add(vid)
+        self.divergence = div
         if self.merge is None:
             r = res.get(self.target)
             if r is not None:
                 li, off = lane_map[r[LANE]]
                 if li == 1:
                     self.merge = (t, r[POS] + off)
-        for vid, tr in tracks.items():
-            r = res.get(vid)
-            if r is None:
-                continue  # left the network
-            li, off = lane_map[r[LANE]]
-            self.divergence = max(self.divergence, abs(r[POS] + off - tr.state(t)[0]))
-            # At the decision instant itself a lane change cannot have happened yet.
-            if t > tr.t_dec + EPS_T and LANES[li] != tr.lane_at(t):
-                self.lane_failures.add(vid)
         self._gaps(t, rows)
 
     def _brake(self, vid: str, t: float, decel: float) -> None:
@@ -358,13 +396,18 @@ class Replayer:
                 out.append(Vehicle(vid, vtypes[vid], lane, x, r[_SPEED]))
             return out
 
-        def adopt(plan: Plan, t: float) -> None:
-            nonlocal tracks, replan_at
+        k_end = round(scn.horizon / dt)
+
+        pending: list[_Track] = []  # lane changes requested, not yet confirmed
+
+        def adopt(plan: Plan, k: int) -> None:
+            nonlocal tracks, replan_at, pending
             # Consecutive identical decisions (repeated fallbacks) are named once.
             if not decisions or decisions[-1] != plan.path:
                 decisions.append(plan.path)
                 path.extend(plan.path)
-            new = _tracks(plan, t, v_max)
+            t = k * dt
+            new = _tracks(plan, t, v_max, (k, k_end, dt))
             for vid in tracks.keys() - new.keys():
                 if vid in res:  # released: back to SUMO's own driving
                     veh_api.setSpeed(vid, -1)
@@ -374,6 +417,7 @@ class Replayer:
                 veh_api.setSpeedMode(vid, SPEED_MODE_PLAN)
                 veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
             tracks = new
+            pending = []
             fallback = (not plan.feasible) or plan.path == ("fallback",)
             if scn.target not in tracks and scn.target in res:
                 # R must not merge while the decision is infeasible, even when the plan
@@ -383,43 +427,45 @@ class Replayer:
 
         if controller != "none":
             first = plan_override if plan_override is not None else _decide(scn, state_now(), controller, P)
-            adopt(first, 0.0)
+            adopt(first, 0)
 
-        m.measure(0.0, res, tracks)
-        for k in range(1, round(scn.horizon / dt) + 1):
+        m.measure(0, 0.0, res, tracks)
+        step, get_collisions = libsumo.simulationStep, libsumo.simulation.getCollisions
+        get_all, set_speed, measure = veh_api.getAllSubscriptionResults, veh_api.setSpeed, m.measure
+        for k in range(1, k_end + 1):
             t = k * dt
-            for vid, tr in tracks.items():
-                if vid not in res:
-                    continue
-                x_next, v_next = tr.state(t)
-                # A negative speed would hand control back to SUMO.  A commanded speed
-                # persists in SUMO, so an unchanged one (constant pieces) is not sent again.
-                v_cmd = v_next if v_next > 0.0 else 0.0
-                if v_cmd != tr.last_cmd:
-                    veh_api.setSpeed(vid, v_cmd)
+            for tr in tracks.values():
+                # A commanded speed persists in SUMO, so an unchanged one (constant
+                # pieces) is not sent again.
+                v_cmd = tr.pv[k - tr.k0]
+                if v_cmd != tr.last_cmd and tr.id in res:
+                    set_speed(tr.id, v_cmd)
                     tr.last_cmd = v_cmd
-                if tr.lane_change is not None and not tr.requested and t + EPS_T >= tr.lane_change:
+                if k >= tr.k_switch and not tr.requested and tr.id in res:
                     # Lane changes happen after the move in SUMO's step: request one
                     # step early so the vehicle is in the new lane at the first step
                     # time >= the planned instant, on the edge it will be on by then.
-                    lane_id, _ = geo.to_sumo(tr.to_lane or tr.lane, x_next)
-                    veh_api.changeLane(vid, int(lane_id.rpartition("_")[2]), 0.0)
+                    lane_id, _ = geo.to_sumo(tr.to_lane or tr.lane, tr.px[k - tr.k0])
+                    veh_api.changeLane(tr.id, int(lane_id.rpartition("_")[2]), 0.0)
                     tr.requested = True
-            libsumo.simulationStep()
-            res = veh_api.getAllSubscriptionResults()
-            for vid, tr in tracks.items():
-                if tr.requested and not tr.changed and vid in res:
-                    _complete_lane_change(veh_api, geo, m, tr, res[vid])
-            collisions = libsumo.simulation.getCollisions()
+                    pending.append(tr)
+            step()
+            res = get_all()
+            if pending:
+                for tr in pending:
+                    if tr.id in res:
+                        _complete_lane_change(veh_api, geo, m, tr, res[tr.id])
+                pending = [tr for tr in pending if not tr.changed]
+            collisions = get_collisions()
             if collisions:
                 m.collide(t, collisions, geo)
-            m.measure(t, res, tracks)
+            measure(k, t, res, tracks)
             if replan_at is not None and t + EPS_T >= replan_at:
                 r = res.get(scn.target)
                 if r is None or m.lane_map[r[_LANE]][0] != 0:
                     replan_at = None  # R is gone or on the mainline: nothing left to decide
                 else:
-                    adopt(_decide(scn, state_now(), controller, P), t)
+                    adopt(_decide(scn, state_now(), controller, P), k)
         m.finish()
         return _result(scn, controller, path, m)
 

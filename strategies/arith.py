@@ -102,7 +102,8 @@ class FloatArith(_Concrete):
     """Plain floats: what runs in SUMO."""
 
     def num(self, x: int | Fraction | str) -> float:
-        return float(Fraction(x))
+        # float() of an int or Fraction rounds exactly like float(Fraction(x)).
+        return float(Fraction(x)) if isinstance(x, str) else float(x)
 
     def div(self, a: float, b: float, eq: str) -> float:
         if b == 0:
