@@ -2,25 +2,44 @@
 
 ``none``: every vehicle is IDM + LC2013 (Table 1 vTypes of ``scenarios.replay``).
 
-``preemptive``: the ``reference`` controller.  Choices (the paper fixes none of them):
+``preemptive``: the ``reference`` controller manages every ramp vehicle.  Choices (the
+paper fixes none of them; every mechanism is counted in ``ControlStats``):
 
-* Decision point ``CONTROL_X`` = −300 m on the ramp.  The FIRST ramp vehicle (the one
-  with the largest x still on the ramp / acceleration lane) that has passed it is R and
-  is handed to ``strategies.controllers.plan`` with every mainline vehicle at
-  x ≤ ``MAIN_ZONE_HI`` (outer and inner lanes).  A ramp vehicle behind another one is
-  not asked (its plan would not know the ramp vehicle ahead): it follows it by IDM and
-  becomes R when its predecessor has merged.  Ramp vehicles never merge by LC2013 in
-  this strategy (lane-change mode 0): they merge when a plan says so.
-* A feasible plan is followed exactly by all its vehicles (speed mode 32, lane-change
-  mode 0, ``setSpeed`` each step, lane changes at the planned instants with the
-  replay's ``moveTo`` fix) until ``RELEASE_AFTER`` s after its last breakpoint / lane
-  change; then its vehicles are released to IDM + LC2013.
-* Locking: a vehicle of an active plan cannot be taken by another.  A new plan that
-  names a locked vehicle is rejected (counted) and R is asked again 1 s later.
-* ``fallback`` (or infeasible / undefined / no mainline vehicle): R follows the
-  controller's fallback trajectory and is asked again every ``REPLAN_PERIOD`` s.  A
-  fallback R standing still for ``STUCK_RELEASE`` (5) s is released to LC2013 (counted as
-  ``forced_releases``): otherwise one refused vehicle would block the ramp for good.
+* Decision point ``CONTROL_X`` = −300 m on the ramp.  Front to back, every ramp vehicle
+  past it that is in no plan is R and is handed to the controller (every
+  ``REPLAN_PERIOD`` s until a plan is adopted) with every mainline vehicle at
+  x ≤ ``MAIN_ZONE_HI``.  FIFO: a ramp vehicle behind an unplanned one is not asked (its
+  plan would ignore the one ahead); it waits (``waited_behind``).
+* The candidates p are tried in the §3.2.1 order exactly as ``strategies.controllers.plan``
+  does (``try_candidate`` is its ``decide`` over floats, also naming the first failing
+  check: ``fail_reasons`` counts it for the §3.2.1 p of every decision that ends in
+  fallback).  A feasible plan is adopted only if
+  - it names no other plan's ramp vehicle (``rejected_locked``);
+  - every running plan keeps its guarantees (``compatible``): each of its vehicles keeps
+    S_safe + margin/2 to each vehicle of the new plan in every shared lane up to the
+    earlier release, closed form (``strategies.kinematics.gaps_hold``) — mainline
+    vehicles of a running plan may be taken over by the new one (``takeovers``) only
+    under this check (``rejected_cross`` otherwise);
+  - the safety net would not abort it at once (``rejected_guard``).
+  Adopted plans running beside others are ``chained``.
+* A plan is followed exactly by its vehicles (speed mode 32, lane-change mode 0,
+  ``setSpeed`` each step from per-step samples, lane changes at the planned instants with
+  the replay's ``moveTo`` fix) until ``RELEASE_AFTER`` s after its last breakpoint / lane
+  change; then its vehicles return to IDM + LC2013, with a relaxed IDM headway when they
+  are closer than IDM's desired gap (``_relax``, ``relaxed``).
+* Safety nets against traffic no plan controls: ``_guard`` (a planned vehicle that could
+  no longer stop behind an unplanned leader: before R has merged the plan is aborted
+  and R planned afresh at once, ``aborts_guard``; afterwards only that vehicle leaves it,
+  ``partial_aborts``) and ``_blocked`` (a planned lane change into a lane where an
+  unplanned vehicle is too close: R's merge is retried step by step while R can still
+  stop before the lane end, ``deferred_merges``, otherwise the plan is aborted,
+  ``aborts_lane``).
+* Fallback in traffic (no adoptable plan): R drives on under IDM (default speed mode);
+  on the acceleration lane it lines up with the longest nearby outer-lane gap without
+  ever going faster than lets it stop before the lane end, and merges as soon as the
+  gap beside it is already safe for the actual SUMO states (``_gap_accept``: S_safe plus
+  braking distances, ``gap_accepts``).  It never stops dead for good and never forces
+  its way in; it is asked for a plan again every second.
 
 Measurements (warm-up excluded: only vehicles scheduled to depart at t ≥ warm-up are
 measured; per-step quantities only in [warm-up, warm-up + duration)):
@@ -44,6 +63,7 @@ import shutil
 import tempfile
 import time
 import xml.etree.ElementTree as ET
+from bisect import bisect_right
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -63,10 +83,12 @@ from scenarios.replay import (
 )
 from scenarios.traffic import Demand, demand_xml, departures
 from strategies.arith import FLOAT, Undefined
-from strategies.controllers import fallback, plan
+from strategies.cases import Ctx, Infeasible, plan_for
+from strategies.kinematics import Trajectory, gaps_hold
 from strategies.params import DEFAULT, Params
 from strategies.plan import LANES, Plan
-from strategies.state import MergeState, Vehicle
+from strategies.safety import conditions
+from strategies.state import MergeState, Vehicle, candidates, neighbourhood
 
 STRATEGIES = ("none", "preemptive")
 CONTROL_X = -300.0  # m on the ramp: where R is handed to the controller
@@ -74,7 +96,17 @@ MAIN_ZONE_HI = 300.0  # m: mainline vehicles up to here are in the controller's 
 MAIN_IN, RAMP_IN, X_OUT = -900.0, -350.0, 650.0  # measured section (front bumper)
 RELEASE_AFTER = 1.0  # s after a plan's last breakpoint / lane change
 REPLAN_PERIOD = 1.0
-STUCK_RELEASE = 5.0
+STUCK_RELEASE = math.inf  # s at rest before a waiting R is handed to LC2013 (never: gap acceptance)
+RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
+GUARD_REACTION = 0.3  # s: the safety net's reaction time for a planned follower
+GAP_REACTION = 0.5  # s: reaction time assumed by gap acceptance (both neighbours)
+WAIT_DECEL = 0.5  # × Table 1 decel: a waiting R can always stop at this rate before the lane end
+WAIT_STOP = 5.0  # m before L_b where a waiting R would come to rest
+SEEK_RANGE, SEEK_GAIN = 60.0, 0.4  # a waiting R lines up with the longest gap within 60 m
+LC_CLEAR = 80.0  # m: LC2013 may merge a waiting R only with no planned vehicle this close
+# Letting LC2013 merge a waiting R as well (beside gap acceptance) was measured worse at
+# 1400/500 and 1800/600 (600 s, seed 0: mainline delay 8.8 → 59 s and 18.5 → 77 s): off.
+WAIT_LC2013 = False
 DRAIN = 120.0  # s simulated after the last departure so measured vehicles finish
 SPEED_BIN = 30.0  # s, Fig. 13
 TRACE_EVERY = 5  # steps between trajectory samples (Fig. 9–12)
@@ -134,112 +166,294 @@ def crossing(t: float, dt: float, x_prev: float, x_now: float, x_line: float) ->
 
 @dataclass
 class _Active:
+    """An adopted plan while its vehicles follow it."""
+
     target: str
-    ids: tuple[str, ...]
-    release_at: float
-    fallback: bool
+    plan: Plan
+    ids: set[str]  # vehicles it still controls (another plan may take one over, see ``_ask``)
     t_dec: float
+    release_at: float
 
 
 @dataclass
 class ControlStats:
-    decisions: int = 0
-    adopted: int = 0
-    fallback: int = 0  # decisions answered by fallback / infeasible / undefined / no candidate
-    no_candidate: int = 0
-    undefined: int = 0
-    rejected_locked: int = 0
-    forced_releases: int = 0
-    aborts: int = 0  # plans given up by the safety net (``Preemptive._guard``)
+    decisions: int = 0  # times a ramp vehicle was handed to ``reference``
+    adopted: int = 0  # plans adopted (each merges one ramp vehicle)
+    chained: int = 0  # of those, adopted while another plan was running (cross-checked)
+    fallback: int = 0  # decisions with no adoptable plan: R waits (IDM + gap acceptance)
+    no_candidate: int = 0  # no mainline vehicle at all in the control zone
+    undefined: int = 0  # a formula undefined at this state (counted per candidate)
+    rejected_locked: int = 0  # feasible plans skipped: they name the R of a running plan
+    takeovers: int = 0  # mainline vehicles handed from a running plan to a new one (re-checked)
+    rejected_cross: int = 0  # feasible plans skipped: they conflict with a running plan
+    rejected_guard: int = 0  # feasible plans skipped: the safety net would abort them at once
+    waited_behind: int = 0  # ramp vehicles put in fallback unasked: an unplanned one was ahead (FIFO)
+    relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
+    gap_accepts: int = 0  # fallback merges into a gap that is already safe
+    forced_releases: int = 0  # waiting R at rest for STUCK_RELEASE s, released to LC2013
+    aborts: int = 0  # plans given up by the safety net (guard + blocked lane change)
+    aborts_guard: int = 0
+    partial_aborts: int = 0  # planned vehicles the safety net took out of a plan that went on
+    aborts_lane: int = 0
+    deferred_merges: int = 0  # R's planned merge blocked by unplanned traffic, retried later
     lane_failures: int = 0
+    merged_plan: int = 0  # ramp vehicles that entered the outer lane by a plan
+    merged_gap: int = 0  # … by gap acceptance
+    merged_free: int = 0  # … by LC2013 after a forced release
+    merged_lc2013: int = 0  # … by LC2013 while waiting (no planned vehicle beside it)
     ramp_vehicles_fallback: int = 0  # ramp vehicles that had at least one fallback
     max_divergence_m: float = 0.0
-    paths: Counter[str] = field(default_factory=Counter)
+    paths: Counter[str] = field(default_factory=Counter)  # case paths of the adopted plans
+    fail_reasons: Counter[str] = field(default_factory=Counter)  # first failing check, §3.2.1 p
     failures: list[dict[str, Any]] = field(default_factory=list)
 
 
+def try_candidate(P: Params, nb: Any) -> tuple[Plan | None, str]:
+    """``strategies.controllers.decide`` for one candidate p over floats, also naming the
+    first checked condition that fails (vehicle ids replaced by their roles)."""
+    x = Ctx(FLOAT, P, "reference")
+    try:
+        p = plan_for(x, nb)
+        if p.merge_time is not None:
+            # The two cheapest conditions of ``strategies.safety.conditions`` first (same
+            # formulas over floats): most candidates fail one of them, and the full list
+            # (closed-form gaps for every pair) costs ~1 ms.
+            vm, xm = float(p.v_merge), float(p.merge_x)  # type: ignore[arg-type]
+            if not (float(P.v_min) <= vm <= float(P.v_max)):
+                return None, "/".join(x.path) + ": speed.merge"
+            if not (0.0 <= xm and xm + vm * float(P.step) <= float(P.L_b)):
+                return None, "/".join(x.path) + ": lane.end"
+        for name, cond in conditions(FLOAT, P, p):
+            if not cond:
+                return None, "/".join(x.path) + ": " + _roles(name, nb)
+        return p, "/".join(x.path)
+    except Infeasible as e:
+        return None, "/".join(x.path) + ": " + str(e)
+    except Undefined as e:
+        return None, "/".join(x.path) + ": undefined " + str(e)
+
+
+def _roles(name: str, nb: Any) -> str:
+    roles = {}
+    for role in ("R", "p", "pm1", "pp1", "q", "qp1"):
+        v = getattr(nb, role)
+        if v is not None:
+            roles[v.id] = {"pm1": "p-1", "pp1": "p+1", "qp1": "q+1"}.get(role, role)
+    head, _, tail = name.partition(":")
+    if not tail:
+        return name
+    parts = tail.replace("->", ":").split(":")
+    if head == "gap":
+        return f"gap:{parts[0]}:{roles.get(parts[1], '?')}->{roles.get(parts[2], '?')}"
+    return f"{head}:{roles.get(parts[0], '?')}"
+
+
+def rebase(tr: Trajectory, tau: float) -> Trajectory:
+    """The trajectory ``tr`` seen from its time ``tau`` on (time 0 = ``tau``), floats."""
+    ps = tr.pieces(FLOAT)
+    i = 0
+    while i + 1 < len(ps) and float(ps[i + 1].t0) <= tau:
+        i += 1
+    pc = ps[i]
+    d = tau - float(pc.t0)
+    x0 = float(pc.x) + float(pc.v) * d + 0.5 * float(pc.a) * d * d
+    v0 = float(pc.v) + float(pc.a) * d
+    segs = [(0.0, float(pc.a))] + [(float(q.t0) - tau, float(q.a)) for q in ps[i + 1:]]
+    return Trajectory(x0, v0, tuple(segs))
+
+
+_Occ = list[tuple[str, Trajectory, float, float | None]]
+
+
+def _occupancies(plan: Plan, tau: float, step: float, ids: set[str] | None = None) -> dict[str, _Occ]:
+    """Per lane: (vehicle, trajectory from ``tau`` on, enter, leave) as in
+    ``strategies.safety.occupancy`` (the lane left is held one step longer); only the
+    vehicles in ``ids`` if given."""
+    out: dict[str, _Occ] = {}
+    for vp in plan.vehicles:
+        if ids is not None and vp.id not in ids:
+            continue
+        tr = rebase(vp.traj, tau)
+        if vp.lane_change is None or vp.to_lane is None:
+            out.setdefault(vp.lane, []).append((vp.id, tr, 0.0, None))
+            continue
+        lc = float(vp.lane_change) - tau
+        if lc + step > 0.0:
+            out.setdefault(vp.lane, []).append((vp.id, tr, 0.0, lc + step))
+        out.setdefault(vp.to_lane, []).append((vp.id, tr, max(lc, 0.0), None))
+    return out
+
+
+def compatible(new: Plan, old: Plan, tau_old: float, horizon: float, P: Params,
+               old_ids: set[str] | None = None) -> bool:
+    """Every same-lane pair of one vehicle of ``new`` (decided now) and one of ``old``
+    (decided ``tau_old`` s ago) keeps S_safe + margin/2 (the check of
+    ``strategies.safety``) on [0, horizon], closed form (``gaps_hold``); the leader is the
+    vehicle ahead when both first share the lane."""
+    step = float(P.step)
+    s = FLOAT.num(P.S_safe + P.plan_margin / 2)
+    a, b = _occupancies(new, 0.0, step), _occupancies(old, tau_old, step, old_ids)
+    for lane, rows in a.items():
+        for vid, tv, a0, a1 in rows:
+            for wid, tw, b0, b1 in b.get(lane, ()):
+                lo = max(a0, b0)
+                hi = min(x for x in (a1, b1, horizon) if x is not None)
+                if hi <= lo:
+                    continue
+                xv, xw = tv.position(FLOAT, lo), tw.position(FLOAT, lo)
+                lead, follow, lid = (tv, tw, vid) if xv >= xw else (tw, tv, wid)
+                vt = (new if lid == vid else old).vehicle(lid).vtype
+                if not gaps_hold(FLOAT, lead, follow, float(P.types[vt].length), lo, hi, s):
+                    return False
+    return True
+
+
+def _last(p: Plan) -> float:
+    """A plan's last breakpoint or lane change (s after its decision)."""
+    return max([float(s) for vp in p.vehicles for s, _ in vp.traj.segments]
+               + [float(vp.lane_change) for vp in p.vehicles if vp.lane_change is not None] + [0.0])
+
+
 class Preemptive:
-    """The ``preemptive`` strategy inside one running simulation."""
+    """The ``preemptive`` strategy inside one running simulation (module docstring)."""
 
     def __init__(
         self, P: Params, geo: Geometry, vtypes: dict[str, str], lane_map: dict[str, tuple[int, float]]
     ) -> None:
         self.P, self.geo, self.vtypes, self.lane_map = P, geo, vtypes, lane_map
         self.v_max = float(P.v_max)
+        self.dt = float(P.step)
+        self.S = float(P.S_safe)
+        self.length = {k: float(v.length) for k, v in P.types.items()}
+        self.decel = {k: float(v.decel) for k, v in P.types.items()}
+        self.tau = float(P.idm_tau)
         self.tracks: dict[str, _Track] = {}
         self.owner: dict[str, _Active] = {}
+        self.active: list[_Active] = []
         self.next_ask: dict[str, float] = {}
         self.still_since: dict[str, float] = {}
+        self.waiting: set[str] = set()  # ramp vehicles in fallback: IDM + gap acceptance
         self.had_fallback: set[str] = set()
-        self.free: set[str] = set()  # ramp vehicles released to LC2013 by the stuck rule
+        self.free: set[str] = set()  # ramp vehicles released to LC2013
+        self.merging: dict[str, str] = {}  # ramp vehicle -> how it is entering the outer lane
+        self.relax_new: set[str] = set()
+        self.deferred: set[str] = set()
+        self.relax: dict[str, tuple[float, float, float]] = {}  # vid -> (t0, tau0, minGap0)
+        self.min_gap = float(P.idm_min_gap)
         self.stats = ControlStats()
         self._m = SimpleNamespace(lane_map=lane_map)
 
+    # -- bookkeeping --------------------------------------------------------------------
+
     def classify(self, a: str, b: str) -> dict[str, Any]:
-        """Who was under control when ``a`` and ``b`` touched: ``kind`` is ``same_plan``
-        (both in one plan: the plan itself is unsafe), ``plan_vs_free`` (one planned, one
-        not: the plan ignores that vehicle), ``fallback`` (a fallback R involved) or ``free``."""
+        """Who was under control when ``a`` and ``b`` touched: ``same_plan`` (the plan
+        itself is unsafe), ``two_plans``, ``plan_vs_free`` (one planned, one not),
+        ``waiting`` (a ramp vehicle in fallback or just merged by gap acceptance), ``free``."""
         oa, ob = self.owner.get(a), self.owner.get(b)
+        ga = a in self.waiting or self.merging.get(a) == "gap"
+        gb = b in self.waiting or self.merging.get(b) == "gap"
         if oa is not None and oa is ob:
-            kind = "fallback" if oa.fallback else "same_plan"
-        elif oa is None and ob is None:
-            kind = "free"
-        elif (oa is not None and oa.fallback) or (ob is not None and ob.fallback):
-            kind = "fallback"
+            kind = "same_plan"
+        elif oa is not None and ob is not None:
+            kind = "two_plans"
+        elif oa is not None or ob is not None:
+            kind = "plan_vs_free"
+        elif ga or gb:
+            kind = "waiting"
         else:
-            kind = "plan_vs_free" if (oa is None or ob is None) else "two_plans"
-        plans = [None if o is None else {"R": o.target, "t_dec": round(o.t_dec, 1), "fallback": o.fallback}
-                 for o in (oa, ob)]
+            kind = "free"
+        plans = [None if o is None else {"R": o.target, "t_dec": round(o.t_dec, 1)} for o in (oa, ob)]
         return {"kind": kind, "collider_plan": plans[0], "victim_plan": plans[1]}
 
     def departed(self, veh_api: Any, vid: str) -> None:
         if vid.startswith("r"):
             veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
 
-    def before_step(self, veh_api: Any, t: float, res: dict[str, dict[int, Any]]) -> None:
-        aborted: set[int] = set()
+    # -- every step -----------------------------------------------------------------------
+
+    def before_step(self, veh_api: Any, k: int, res: dict[str, dict[int, Any]]) -> None:
+        """Command the planned speed of step ``k`` and the planned lane changes due."""
+        aborted: dict[int, _Active] = {}
+        t = k * self.dt
         for vid, tr in self.tracks.items():
             if vid not in res:
                 continue
-            x_next, v_next = tr.state(t)
-            veh_api.setSpeed(vid, v_next if v_next > 0.0 else 0.0)
-            if tr.lane_change is not None and not tr.requested and t + 1e-9 >= tr.lane_change:
+            i = min(k - tr.k0, len(tr.pv) - 1)
+            v_next = tr.pv[i]
+            if v_next != tr.last_cmd:
+                veh_api.setSpeed(vid, v_next)
+                tr.last_cmd = v_next
+            if tr.lane_change is not None and not tr.requested and k >= tr.k_switch:
+                act = self.owner[vid]
                 if self._blocked(vid, tr.to_lane or tr.lane, res):
-                    aborted.add(id(self.owner[vid]))
+                    if vid == act.target and self._defer(act, vid, k, res):
+                        continue
+                    aborted[id(act)] = act
                     continue
-                lane_id, _ = self.geo.to_sumo(tr.to_lane or tr.lane, x_next)
+                r = res[vid]
+                lane_id, _ = self.geo.to_sumo(tr.to_lane or tr.lane, r[_POS] + self.lane_map[r[_LANE]][1])
                 veh_api.changeLane(vid, int(lane_id.rpartition("_")[2]), 0.0)
                 tr.requested = True
-        for act in {id(a): a for a in self.owner.values()}.values():
-            if id(act) in aborted:
-                self._release(veh_api, act, res, t)
-                self.stats.aborts += 1
+        for act in aborted.values():
+            self._release(veh_api, act, res, t)
+            self.stats.aborts += 1
+            self.stats.aborts_lane += 1
+        for vid in self.merging:
+            if self.merging[vid] == "gap?" and vid in res:  # gap acceptance decided last step
+                veh_api.changeLane(vid, 1, 0.0)
+
+    def _defer(self, act: _Active, R: str, k: int, res: dict[str, dict[int, Any]]) -> bool:
+        """R's merge is blocked by traffic outside the plan: R goes on along its planned
+        trajectory on the acceleration lane (the plan's gaps to its planned vehicles hold
+        for every later merge instant too) and tries again next step, as long as it can
+        still stop at its Table 1 deceleration ``WAIT_STOP`` m before the lane end."""
+        r = res[R]
+        x, v = r[_POS] + self.lane_map[r[_LANE]][1], r[_SPEED]
+        L_b, dt = float(self.P.L_b), self.dt
+        if x + 2 * v * dt + v * v / (2 * self.decel[self.vtypes[R]]) >= L_b - WAIT_STOP:
+            return False
+        if R not in self.deferred:
+            self.deferred.add(R)
+            self.stats.deferred_merges += 1
+        t = k * dt
+        if act.release_at < t + RELEASE_AFTER:
+            act.release_at = t + RELEASE_AFTER
+            k_end = math.ceil(act.release_at / dt) + 2
+            for vid in act.ids:
+                tr = self.tracks.get(vid)
+                if tr is not None and tr.k0 + len(tr.pv) <= k_end:
+                    tr.sample(tr.k0, k_end + 20, dt)
+        return True
 
     def _blocked(self, vid: str, lane: str, res: dict[str, dict[int, Any]]) -> bool:
         """Safety net for a planned lane change: traffic the plan does not control (an
-        LC2013 cut-in) must not be where the vehicle is about to enter."""
+        LC2013 cut-in) must not be where the vehicle is about to enter (braking-distance
+        check at full deceleration); vehicles of other running plans were cross-checked."""
         me = res[vid]
         x_m = me[_POS] + self.lane_map[me[_LANE]][1]
         v_m = me[_SPEED]
-        L_m = float(self.P.types[self.vtypes[vid]].length)
-        S = float(self.P.S_safe)
-        act = self.owner.get(vid)
+        my = self.vtypes[vid]
+        S = self.S
         for oid, r in res.items():
             li, off = self.lane_map[r[_LANE]]
-            if oid == vid or LANES[li] != lane or (act is not None and self.owner.get(oid) is act):
+            if oid == vid or LANES[li] != lane or oid in self.owner:
                 continue
             x_o, v_o = r[_POS] + off, r[_SPEED]
+            if abs(x_o - x_m) > 150.0:
+                continue
+            ot = self.vtypes[oid]
             if x_o >= x_m:  # o ahead
-                gap = x_o - float(self.P.types[self.vtypes[oid]].length) - x_m
-                need = S + max(0.0, v_m * v_m - v_o * v_o) / float(self.P.types[self.vtypes[vid]].decel)
+                gap = x_o - self.length[ot] - x_m
+                need = S + max(0.0, v_m * v_m - v_o * v_o) / self.decel[my]
             else:
-                gap = x_m - L_m - x_o
-                need = S + max(0.0, v_o * v_o - v_m * v_m) / float(self.P.types[self.vtypes[oid]].decel)
+                gap = x_m - self.length[my] - x_o
+                need = S + max(0.0, v_o * v_o - v_m * v_m) / self.decel[ot]
             if gap < need:
                 return True
         return False
 
-    def after_step(self, veh_api: Any, t: float, res: dict[str, dict[int, Any]]) -> None:
+    def after_step(self, veh_api: Any, k: int, res: dict[str, dict[int, Any]]) -> None:
+        t = k * self.dt
         lane_map = self.lane_map
         for vid, tr in self.tracks.items():
             r = res.get(vid)
@@ -248,143 +462,395 @@ class Preemptive:
             if tr.requested and not tr.changed:
                 _complete_lane_change(veh_api, self.geo, self._m, tr, r)  # type: ignore[arg-type]
             li, off = lane_map[r[_LANE]]
-            d = abs(r[_POS] + off - tr.state(t)[0])
+            d = abs(r[_POS] + off - tr.px[min(k - tr.k0, len(tr.px) - 1)])
             if d > self.stats.max_divergence_m:
                 self.stats.max_divergence_m = d
-        for act in {id(a): a for a in self.owner.values()}.values():
-            if not act.fallback and t + 1e-9 >= act.release_at:
-                self._release(veh_api, act, res, t)
-        self._decide_ramp(veh_api, t, res)
-        self._guard(veh_api, t, res)  # after deciding: a plan unsafe from its start never runs
+        for act in [a for a in self.active if t + 1e-9 >= a.release_at]:
+            self._release(veh_api, act, res, t)
+        self._merged(veh_api, res)
+        rows = self._lanes(res)
+        self._decide_ramp(veh_api, t, k, res, rows)
+        self._gap_accept(veh_api, t, res, rows)
+        self._guard(veh_api, t, res, rows)  # after deciding: a plan unsafe from its start never runs
+        self._relax(veh_api, t, k, res, rows)
 
-    def _guard(self, veh_api: Any, t: float, res: dict[str, dict[int, Any]]) -> None:
+    def _relax(self, veh_api: Any, t: float, k: int, res: dict[str, dict[int, Any]],
+               rows: list[list[tuple[float, str]]]) -> None:
+        """Plans leave S_safe (1.24 m) between vehicles; IDM (minGap 2 m, τ 1 s) would brake
+        hard to restore its own gap at once.  A released vehicle closer to its leader than
+        IDM's desired gap gets τ and minGap that fit the gap it has, regained at
+        ``RELAX_RATE`` (SUMO's per-vehicle ``setTau`` / ``setMinGap``)."""
+        if self.relax_new:
+            for li in (1, 2):
+                row = rows[li]
+                for (xf, f), (xl, lead) in zip(row, row[1:], strict=False):
+                    if f not in self.relax_new or f in self.owner:
+                        continue
+                    gap = xl - self.length[self.vtypes[lead]] - xf
+                    v = max(res[f][_SPEED], 1.0)
+                    mg = min(self.min_gap, max(0.5, gap - 0.5))
+                    tau = min(self.tau, max(0.1, (gap - mg) / v))
+                    if tau < self.tau or mg < self.min_gap:
+                        self.relax[f] = (t, tau, mg)
+                        veh_api.setTau(f, tau)
+                        veh_api.setMinGap(f, mg)
+                        self.stats.relaxed += 1
+            self.relax_new.clear()
+        if self.relax and k % 10 == 0:
+            for vid, (t0, tau0, mg0) in list(self.relax.items()):
+                if vid not in res:
+                    del self.relax[vid]
+                    continue
+                if vid in self.owner:
+                    continue
+                tau = min(self.tau, tau0 + RELAX_RATE * (t - t0))
+                mg = min(self.min_gap, mg0 + 2 * RELAX_RATE * (t - t0))
+                veh_api.setTau(vid, tau)
+                veh_api.setMinGap(vid, mg)
+                if tau >= self.tau and mg >= self.min_gap:
+                    del self.relax[vid]
+
+    def _lanes(self, res: dict[str, dict[int, Any]]) -> list[list[tuple[float, str]]]:
+        """Vehicles per lane index (ramp, outer, inner), sorted by x."""
+        rows: list[list[tuple[float, str]]] = [[], [], []]
+        lane_map = self.lane_map
+        for vid, r in res.items():
+            li, off = lane_map[r[_LANE]]
+            rows[li].append((r[_POS] + off, vid))
+        for row in rows:
+            row.sort()
+        return rows
+
+    def _merged(self, veh_api: Any, res: dict[str, dict[int, Any]]) -> None:
+        """Ramp vehicles that have entered the outer lane leave the ramp bookkeeping."""
+        for vid in list(self.merging):
+            r = res.get(vid)
+            how = self.merging[vid]
+            if r is None:
+                del self.merging[vid]
+                continue
+            if self.lane_map[r[_LANE]][0] != 0:
+                if how == "gap?":
+                    self.stats.merged_gap += 1
+                    veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
+                    veh_api.setSpeed(vid, -1)
+                    self.merging[vid] = "gap"
+                elif how == "plan":
+                    self.stats.merged_plan += 1
+                    self.merging[vid] = "done"
+                elif how == "free":
+                    self.stats.merged_free += 1
+                    self.merging[vid] = "done"
+                elif how == "lc":
+                    self.stats.merged_lc2013 += 1
+                    self.merging[vid] = "gap"
+                self.waiting.discard(vid)
+            elif how == "gap?":
+                self.merging.pop(vid)  # SUMO did not change lanes: judged again from scratch
+        for vid in [v for v, h in self.merging.items() if h in ("gap", "done")]:
+            r = res.get(vid)
+            if r is None or self.lane_map[r[_LANE]][1] > 0.0 or r[_POS] > 50.0:
+                del self.merging[vid]
+
+    def _guard(self, veh_api: Any, t: float, res: dict[str, dict[int, Any]],
+               rows: list[list[tuple[float, str]]]) -> None:
         """The roadside unit's safety net: a plan covers at most six vehicles, and traffic it
         does not control (a braking leader, an LC2013 cut-in) can close in on a planned
         vehicle that follows its plan blindly.  When a planned vehicle could no longer stop
-        behind an unplanned leader at half its maximum deceleration, the whole plan is
-        aborted and its vehicles return to IDM (R is asked again); counted as ``aborts``."""
+        behind a leader outside every running plan (the leader braking at its Table 1
+        deceleration, the follower at its own after ``GUARD_REACTION`` s), the whole plan is
+        aborted and its vehicles return to IDM (R is asked again); counted
+        as ``aborts_guard``.  Leaders in another running plan were cross-checked at adoption."""
         if not self.owner:
             return
-        lanes: dict[int, list[tuple[float, str]]] = {}
-        for vid, r in res.items():
-            li, off = self.lane_map[r[_LANE]]
-            lanes.setdefault(li, []).append((r[_POS] + off, vid))
-        S = float(self.P.S_safe)
-        hit: dict[int, _Active] = {}
-        for row in lanes.values():
-            row.sort()
+        for f in self._unsafe(res, rows):
+            act = self.owner.get(f)
+            if act is None:
+                continue
+            rt = res.get(act.target)
+            if rt is not None and self.lane_map[rt[_LANE]][0] == 0 and act.target in act.ids:
+                # R has not merged yet: the plan is void, R is planned afresh at once.
+                self._release(veh_api, act, res, t)
+                self.stats.aborts += 1
+                self.stats.aborts_guard += 1
+            else:
+                # R has merged: only f leaves the plan (back to IDM, it brakes for its
+                # leader); the others go on, and planned vehicles behind f now have an
+                # unplanned leader (this guard) and meet f in ``_blocked``.
+                self._release(veh_api, act, res, t, only=f)
+                self.stats.partial_aborts += 1
+
+    def _unsafe(self, res: dict[str, dict[int, Any]], rows: list[list[tuple[float, str]]],
+                only: _Active | None = None) -> list[str]:
+        """Planned vehicles (of ``only`` if given) too close to a leader outside every plan."""
+        S, decel, vtypes = self.S, self.decel, self.vtypes
+        hit: list[str] = []
+        owner = self.owner
+        for row in rows:
             for (xf, f), (xl, lead) in zip(row, row[1:], strict=False):
-                act = self.owner.get(f)
-                if act is None or act.fallback or self.owner.get(lead) is act:
+                act = owner.get(f)
+                if act is None or lead in owner or (only is not None and act is not only):
                     continue
                 vf, vl = res[f][_SPEED], res[lead][_SPEED]
-                b = float(self.P.types[self.vtypes[f]].decel) / 2
-                gap = xl - float(self.P.types[self.vtypes[lead]].length) - xf
-                if gap < S + max(0.0, vf * vf - vl * vl) / (2 * b) + vf * float(self.P.step):
-                    hit[id(act)] = act
-        for act in hit.values():
-            self._release(veh_api, act, res, t)
-            self.stats.aborts += 1
+                tl = vtypes[lead]
+                gap = xl - self.length[tl] - xf
+                brake = vf * vf / (2 * decel[vtypes[f]]) - vl * vl / (2 * decel[tl])
+                if gap < S + GUARD_REACTION * vf + max(0.0, brake):
+                    hit.append(f)
+        return hit
 
-    def _release(self, veh_api: Any, act: _Active, res: dict[str, dict[int, Any]], t: float) -> None:
-        for vid in act.ids:
+    def _release(self, veh_api: Any, act: _Active, res: dict[str, dict[int, Any]], t: float,
+                 only: str | None = None) -> None:
+        """Hand the vehicles of ``act`` (or just ``only``) back to IDM + LC2013."""
+        if only is None and act in self.active:
+            self.active.remove(act)
+        for vid in [only] if only is not None else list(act.ids):
+            if self.owner.get(vid) is not act:
+                continue
+            act.ids.discard(vid)
             tr = self.tracks.pop(vid, None)
-            self.owner.pop(vid, None)
+            del self.owner[vid]
             r = res.get(vid)
             if r is None:
                 continue
-            if not act.fallback and tr is not None and tr.to_lane is not None:
-                if LANES[self.lane_map[r[_LANE]][0]] != tr.to_lane:
-                    self.stats.lane_failures += 1
+            on_ramp = self.lane_map[r[_LANE]][0] == 0
+            if tr is not None and tr.to_lane is not None and LANES[self.lane_map[r[_LANE]][0]] != tr.to_lane:
+                self.stats.lane_failures += 1
+                if len(self.stats.failures) < 20:
                     self.stats.failures.append({"time": round(t, 1), "vehicle": vid, "what": "lane change"})
             veh_api.setSpeed(vid, -1)
             veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
-            on_ramp = self.lane_map[r[_LANE]][0] == 0
+            if not on_ramp:
+                self.relax_new.add(vid)
             keep = on_ramp and vid not in self.free
             veh_api.setLaneChangeMode(vid, LC_MODE_PLAN if keep else LC_MODE_DEFAULT)
+            if vid == act.target and on_ramp:
+                self.merging.pop(vid, None)
+                self.next_ask[vid] = t  # asked again at once
 
-    def _adopt(self, veh_api: Any, p: Plan, R: str, t: float, is_fallback: bool) -> None:
-        new = _tracks(p, t, self.v_max)
-        last = max([float(s) for vp in p.vehicles for s, _ in vp.traj.segments]
-                   + [float(vp.lane_change) for vp in p.vehicles if vp.lane_change is not None] + [0.0])
-        act = _Active(R, tuple(new), t + last + RELEASE_AFTER, is_fallback, t)
+    def _adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int) -> _Active:
+        release = t + _last(p) + RELEASE_AFTER
+        new = _tracks(p, t, self.v_max, (k, math.ceil(release / self.dt) + 2, self.dt))
+        act = _Active(R, p, set(new), t, release)
         for vid, tr in new.items():
+            tr.k0 = k  # sample index 0 is the decision step
             self.tracks[vid] = tr
             self.owner[vid] = act
             veh_api.setSpeedMode(vid, SPEED_MODE_PLAN)
             veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
+        self.active.append(act)
+        self.waiting.discard(R)
+        self.merging[R] = "plan"
+        return act
 
-    def _drop_fallback(self, veh_api: Any, R: str, res: dict[str, dict[int, Any]], t: float) -> None:
-        act = self.owner.get(R)
-        if act is not None and act.fallback:
-            self._release(veh_api, act, res, t)
+    # -- decisions ------------------------------------------------------------------------
 
-    def _decide_ramp(self, veh_api: Any, t: float, res: dict[str, dict[int, Any]]) -> None:
-        lane_map = self.lane_map
-        ramp = [(r[_POS] + lane_map[r[_LANE]][1], vid) for vid, r in res.items()
-                if lane_map[r[_LANE]][0] == 0]
-        if not ramp:
-            return
-        x_R, R = max(ramp)
-        if x_R < CONTROL_X or R in self.free:
-            return  # nobody has reached the decision point, or LC2013 merges the first one
-        act = self.owner.get(R)
-        if act is not None and not act.fallback:
-            return  # R's merge is planned and running
-        v_R = res[R][_SPEED]
-        if act is not None and v_R < 0.05:
-            since = self.still_since.setdefault(R, t)
-            if t - since >= STUCK_RELEASE:
-                self._drop_fallback(veh_api, R, res, t)
-                self.free.add(R)
-                veh_api.setLaneChangeMode(R, LC_MODE_DEFAULT)
-                self.stats.forced_releases += 1
-                return
-        else:
-            self.still_since.pop(R, None)
-        if t + 1e-9 < self.next_ask.get(R, -math.inf):
-            return
-        self.next_ask[R] = t + REPLAN_PERIOD
-        self.stats.decisions += 1
-        rv = Vehicle(R, self.vtypes[R], "ramp", x_R, v_R)
-        outer, inner = [], []
-        for vid, r in res.items():
-            li, off = lane_map[r[_LANE]]
-            x = r[_POS] + off
-            if li and x <= MAIN_ZONE_HI:
-                (outer if li == 1 else inner).append(Vehicle(vid, self.vtypes[vid], LANES[li], x, r[_SPEED]))
-        try:
-            p = plan(MergeState(rv, tuple(outer), tuple(inner)), "reference", self.P, FLOAT)
-        except Undefined:
-            self.stats.undefined += 1
-            p = Plan("reference", ("undefined",), False)
-        self.stats.paths["/".join(p.path) or "none"] += 1
-        if p.feasible and p.path != ("fallback",):
-            others = set(p.ids) - {R}
-            if others & self.owner.keys():
-                self.stats.rejected_locked += 1
+    def _decide_ramp(self, veh_api: Any, t: float, k: int, res: dict[str, dict[int, Any]],
+                     rows: list[list[tuple[float, str]]]) -> None:
+        """Front to back over the ramp vehicles past ``CONTROL_X``: each unplanned one is
+        asked (every ``REPLAN_PERIOD`` s) once every ramp vehicle ahead of it is planned."""
+        ramp = rows[0]
+        blocked = False  # an unplanned ramp vehicle ahead: FIFO, no plan for the ones behind
+        for x_R, R in reversed(ramp):
+            if x_R < CONTROL_X:
+                break
+            if R in self.owner:
+                continue
+            if R in self.free:
+                blocked = True
+                continue
+            if blocked:  # behind an unplanned ramp vehicle: no plan, but gap acceptance
+                if R not in self.waiting:
+                    self.waiting.add(R)
+                    self.stats.waited_behind += 1
+                continue
+            blocked = True
+            v_R = res[R][_SPEED]
+            if R in self.waiting and v_R < 0.05:
+                since = self.still_since.setdefault(R, t)
+                if t - since >= STUCK_RELEASE:
+                    self.waiting.discard(R)
+                    self.free.add(R)
+                    self.merging[R] = "free"
+                    veh_api.setLaneChangeMode(R, LC_MODE_DEFAULT)
+                    veh_api.setSpeed(R, -1)
+                    self.stats.forced_releases += 1
+                    continue
             else:
-                self._drop_fallback(veh_api, R, res, t)
-                self._adopt(veh_api, p, R, t, False)
-                self.stats.adopted += 1
-                self.next_ask.pop(R, None)
-                return
-        elif p.note.startswith("no mainline"):
-            # Nobody to cooperate with: the road is free, R merges by itself (LC2013).
-            self.stats.no_candidate += 1
-            self._drop_fallback(veh_api, R, res, t)
-            self.free.add(R)
-            veh_api.setLaneChangeMode(R, LC_MODE_DEFAULT)
-            return
-        else:
-            self.stats.fallback += 1
-        # R must not merge now: follow the (fresh) fallback trajectory.
+                self.still_since.pop(R, None)
+            if t + 1e-9 < self.next_ask.get(R, -math.inf) or self.merging.get(R) == "gap?":
+                continue
+            self.next_ask[R] = t + REPLAN_PERIOD
+            if self._ask(veh_api, t, k, res, rows, R, x_R, v_R):
+                blocked = False
+
+    def _ask(self, veh_api: Any, t: float, k: int, res: dict[str, dict[int, Any]],
+             rows: list[list[tuple[float, str]]], R: str, x_R: float, v_R: float) -> bool:
+        st = self.stats
+        st.decisions += 1
+        rv = Vehicle(R, self.vtypes[R], "ramp", x_R, v_R)
+        outer = tuple(Vehicle(vid, self.vtypes[vid], "outer", x, res[vid][_SPEED])
+                      for x, vid in rows[1] if x <= MAIN_ZONE_HI)
+        inner = tuple(Vehicle(vid, self.vtypes[vid], "inner", x, res[vid][_SPEED])
+                      for x, vid in rows[2] if x <= MAIN_ZONE_HI)
+        state = MergeState(rv, outer, inner)
+        try:
+            # §3.2.1 scores a vehicle by its arrival time at its own speed: a mainline
+            # vehicle at rest cannot be p (it stays in the state as a neighbour).
+            moving = MergeState(rv, tuple(v for v in outer if v.v > 0.0), inner)
+            cands = candidates(FLOAT, self.P, moving)
+        except Undefined:  # R itself at rest upstream of the acceleration lane (Eq 19)
+            cands = None
+        first_reason = None
+        if cands is not None and not cands:
+            st.no_candidate += 1
+            first_reason = "no moving mainline vehicle" if outer else "no mainline vehicle"
+        v_min, a_R = float(self.P.v_min), float(self.P.types[rv.vtype].accel)
+        if cands and v_R < v_min and (max(x_R, 0.0) + (v_min * v_min - v_R * v_R) / (2 * a_R)
+                                      + v_min * self.dt > float(self.P.L_b)):
+            # Every case merges R at v_merge >= v_min (Eq 15) after accelerating at most at
+            # its maximum: from here it cannot do so before the lane end, whatever p is.
+            cands, first_reason = [], "lane.end: v_min out of reach before L_b"
+        for p in cands or ():
+            pl, why = try_candidate(self.P, neighbourhood(state, p))
+            if pl is None:
+                if "undefined" in why:
+                    st.undefined += 1
+                first_reason = first_reason or why
+                continue
+            shared = set(pl.ids) & self.owner.keys()
+            if any(self.owner[v].target == v for v in shared):
+                st.rejected_locked += 1  # never take over another plan's ramp vehicle
+                first_reason = first_reason or "locked"
+                continue
+            # The running plans keep their guarantees: every vehicle they still control
+            # (those ``pl`` takes over excepted) keeps S_safe to every vehicle of ``pl``
+            # up to the earlier release (``pl``'s own pairs are checked by ``reference``).
+            release = t + _last(pl) + RELEASE_AFTER
+            if not all(compatible(pl, a.plan, t - a.t_dec, min(a.release_at, release) - t, self.P,
+                                  a.ids - shared) for a in self.active):
+                st.rejected_cross += 1
+                first_reason = first_reason or "conflicts with a running plan"
+                continue
+            chained = bool(self.active)
+            taken = {v: self.owner[v] for v in shared}
+            for v, a in taken.items():
+                a.ids.discard(v)
+                self.tracks.pop(v, None)
+                del self.owner[v]
+            act = self._adopt(veh_api, pl, R, t, k)
+            if self._unsafe(res, rows, act):
+                self._release(veh_api, act, res, t)
+                st.rejected_guard += 1
+                first_reason = first_reason or "safety net"
+                if taken:  # the vehicles it took over are back to IDM: their old plans end too
+                    for a in {id(a): a for a in taken.values()}.values():
+                        self._release(veh_api, a, res, t)
+                        st.aborts += 1
+                        st.aborts_guard += 1
+                continue
+            st.takeovers += len(taken)
+            st.adopted += 1
+            st.chained += chained
+            st.paths[why] += 1
+            self.still_since.pop(R, None)
+            return True
+        if cands is None:
+            st.undefined += 1
+            first_reason = "undefined: R at rest upstream of the acceleration lane"
+        st.fallback += 1
+        st.fail_reasons[first_reason or "no mainline vehicle"] += 1
         if R not in self.had_fallback:
             self.had_fallback.add(R)
-            self.stats.ramp_vehicles_fallback += 1
-        fb = p if p.path == ("fallback",) and p.vehicles else fallback(FLOAT, self.P, rv)
-        self._drop_fallback(veh_api, R, res, t)
-        self._adopt(veh_api, fb, R, t, True)
+            st.ramp_vehicles_fallback += 1
+        self.waiting.add(R)
+        return False
+
+    def _seek(self, res: dict[str, dict[int, Any]], outer: list[tuple[float, str]], i: int,
+              x_R: float, tR: str) -> float:
+        """Speed that brings a waiting R beside the longest outer-lane gap within
+        ``SEEK_RANGE`` m: the gap's speed plus ``SEEK_GAIN`` × the distance to its middle."""
+        best: tuple[float, float, float] | None = None  # (length, middle for R's front, speed)
+        n = len(outer)
+        for j in range(max(0, i - 3), min(n, i + 3) + 1):
+            lead = outer[j] if j < n else None
+            fol = outer[j - 1] if j > 0 else None
+            front = lead[0] - self.length[self.vtypes[lead[1]]] if lead else x_R + 2 * SEEK_RANGE
+            back = fol[0] if fol else x_R - 2 * SEEK_RANGE
+            middle = (front + back + self.length[tR]) / 2
+            if abs(middle - x_R) > SEEK_RANGE:
+                continue
+            v = res[fol[1]][_SPEED] if fol else (res[lead[1]][_SPEED] if lead else self.v_max)
+            if best is None or front - back > best[0]:
+                best = (front - back, middle, v)
+        if best is None:
+            return self.v_max
+        return min(self.v_max, best[2] + SEEK_GAIN * (best[1] - x_R))
+
+    def _gap_accept(self, veh_api: Any, t: float, res: dict[str, dict[int, Any]],
+                    rows: list[list[tuple[float, str]]]) -> None:
+        """Fallback in traffic: a waiting R on the acceleration lane merges as soon as the
+        outer-lane gap beside it is already safe for the ACTUAL SUMO states: to the leader
+        l, gap ≥ S_safe + v_R τ + v_R²/(2 b_R) − v_l²/(2 b_l); from the follower f,
+        gap ≥ S_safe + v_f τ + v_f²/(2 b_f) − v_R²/(2 b_R) (b the Table 1 decelerations,
+        τ = ``GAP_REACTION``: whichever brakes, the other can stop with S_safe to spare).
+        Neither neighbour may be in a running plan (it would not react to R).  Counted as
+        ``gap_accepts``.
+
+        While it waits on the acceleration lane R is commanded (default speed mode, so SUMO's
+        safe speed behind a leader still applies) towards the longest nearby gap
+        (``_seek``), never faster than lets it stop at ``WAIT_DECEL`` × decel ``WAIT_STOP`` m
+        before the lane end: it keeps moving, lined up with the gap it may take."""
+        if not self.waiting:
+            return
+        S, tau, L_b = self.S, GAP_REACTION, float(self.P.L_b)
+        outer = rows[1]
+        xs = [x for x, _ in outer]
+        for x_R, R in rows[0]:
+            if R not in self.waiting or x_R < 0.0 or self.merging.get(R) in ("gap?", "free", "plan"):
+                continue
+            v_R = res[R][_SPEED]
+            tR = self.vtypes[R]
+            i = bisect_right(xs, x_R)
+            v_stop = math.sqrt(2 * WAIT_DECEL * self.decel[tR] * max(0.0, L_b - WAIT_STOP - x_R))
+            veh_api.setSpeed(R, max(0.0, min(self._seek(res, outer, i, x_R, tR), v_stop)))
+            if x_R + v_R * self.dt > L_b:
+                continue
+            ok = True
+            if i < len(outer):
+                lead = outer[i][1]
+                tl = self.vtypes[lead]
+                v_l = res[lead][_SPEED]
+                gap = outer[i][0] - self.length[tl] - x_R
+                brake = v_R * v_R / (2 * self.decel[tR]) - v_l * v_l / (2 * self.decel[tl])
+                need = S + v_R * tau + max(0.0, brake)
+                ok = gap >= need and lead not in self.owner
+            if ok and i > 0:
+                fol = outer[i - 1][1]
+                tf = self.vtypes[fol]
+                v_f = res[fol][_SPEED]
+                gap = x_R - self.length[tR] - outer[i - 1][0]
+                brake = v_f * v_f / (2 * self.decel[tf]) - v_R * v_R / (2 * self.decel[tR])
+                need = S + v_f * tau + max(0.0, brake)
+                ok = gap >= need and fol not in self.owner
+            how = self.merging.get(R)
+            if ok:
+                if how == "lc":
+                    veh_api.setLaneChangeMode(R, LC_MODE_PLAN)
+                self.merging[R] = "gap?"
+                self.stats.gap_accepts += 1
+                continue
+            # No safe gap now: LC2013 (SUMO's own secure-gap merge, with cooperative
+            # followers) may merge R, but only while no planned vehicle is beside it.
+            near = [outer[j][1] for j in (i - 2, i - 1, i, i + 1) if 0 <= j < len(outer)
+                    and abs(outer[j][0] - x_R) < LC_CLEAR]
+            want = WAIT_LC2013 and not any(v in self.owner for v in near)
+            if want and how != "lc":
+                veh_api.setLaneChangeMode(R, LC_MODE_DEFAULT)
+                self.merging[R] = "lc"
+            elif not want and how == "lc":
+                veh_api.setLaneChangeMode(R, LC_MODE_PLAN)
+                del self.merging[R]
 
 
 # --- one run ----------------------------------------------------------------------------
@@ -400,9 +866,7 @@ class _Meas:
     measured: set[str]
     t_in: dict[str, float] = field(default_factory=dict)
     t_out: dict[str, float] = field(default_factory=dict)
-    last_x: dict[str, float] = field(default_factory=dict)
-    last_v: dict[str, float] = field(default_factory=dict)
-    braking_now: set[str] = field(default_factory=set)
+    veh: dict[str, list[Any]] = field(default_factory=dict)
     emergency: int = 0
     emergency_max: float = 0.0
     v_sum: dict[str, float] = field(default_factory=lambda: {"main": 0.0, "ramp": 0.0})
@@ -469,20 +933,29 @@ def _simulate(
     seen: set[frozenset[str]] = set()
     res: dict[str, dict[int, Any]] = {}
     n_steps = round((spec.warmup + spec.duration + DRAIN) / dt)
-    sim_time = 0.0
+    k_warm, k_end = round(spec.warmup / dt), round((spec.warmup + spec.duration) / dt)
+    k_trace = round((spec.warmup + TRACE_SPAN) / dt)
+    sim_time = ctl_time = 0.0
+    step, get_all, departed, arrived = (libsumo.simulationStep, veh_api.getAllSubscriptionResults,
+                                        sim.getDepartedIDList, sim.getArrivedIDList)
+    get_collisions, subscribe = sim.getCollisions, veh_api.subscribe
     for k in range(1, n_steps + 1):
         t = k * dt
         if ctl is not None:
-            ctl.before_step(veh_api, t, res)
+            c0 = time.perf_counter()
+            ctl.before_step(veh_api, k, res)
+            ctl_time += time.perf_counter() - c0
         s0 = time.perf_counter()
-        libsumo.simulationStep()
+        step()
         sim_time += time.perf_counter() - s0
-        for vid in sim.getDepartedIDList():
-            veh_api.subscribe(vid, _SUBSCRIBED)
+        for vid in departed():
+            subscribe(vid, _SUBSCRIBED)
             if ctl is not None:
                 ctl.departed(veh_api, vid)
-        res = veh_api.getAllSubscriptionResults()
-        cols = sim.getCollisions()
+        for vid in arrived():
+            m.veh.pop(vid, None)
+        res = get_all()
+        cols = get_collisions()
         if cols:
             for c in cols:
                 key = frozenset((c.collider, c.victim))
@@ -493,18 +966,25 @@ def _simulate(
                     if ctl is not None:
                         row.update(ctl.classify(c.collider, c.victim))
                     collisions.append(row)
-        _measure(m, t, res, lane_map, spec.trace)
+        _measure(m, t, res, lane_map, k_warm <= k < k_end,
+                 spec.trace and k_warm <= k < k_trace and k % TRACE_EVERY == 0)
         if ctl is not None:
-            ctl.after_step(veh_api, t, res)
+            c0 = time.perf_counter()
+            ctl.after_step(veh_api, k, res)
+            ctl_time += time.perf_counter() - c0
     pending = len(sim.getPendingVehicles())
     out: dict[str, Any] = {"spec": asdict(spec), "collisions": collisions, "pending_end": pending,
                            "expected": len(deps), "n_measured": len(measured)}
     out.update(_summary(m, P))
     out["step_time_s"] = round(sim_time, 2)
+    out["control_time_s"] = round(ctl_time, 2)
     if ctl is not None:
         st = ctl.stats
-        out["control"] = {**{k: v for k, v in asdict(st).items() if k not in ("paths", "failures")},
-                          "paths": dict(sorted(st.paths.items())), "failures": st.failures[:20]}
+        out["control"] = {**{k: v for k, v in asdict(st).items()
+                             if k not in ("paths", "failures", "fail_reasons")},
+                          "paths": dict(sorted(st.paths.items())),
+                          "fail_reasons": dict(st.fail_reasons.most_common()),
+                          "failures": st.failures[:20]}
         out["control"]["max_divergence_m"] = round(st.max_divergence_m, 4)
     if spec.trace:
         out["trace"] = m.trace
@@ -512,50 +992,54 @@ def _simulate(
 
 
 def _measure(m: _Meas, t: float, res: dict[str, dict[int, Any]], lane_map: dict[str, tuple[int, float]],
-             trace: bool) -> None:
-    in_window = m.warmup <= t < m.end
-    tracing = trace and in_window and t < m.warmup + TRACE_SPAN and round(t / m.dt) % TRACE_EVERY == 0
-    dt, last_x, last_v = m.dt, m.last_x, m.last_v
-    braking: set[str] = set()
+             in_window: bool, tracing: bool) -> None:
+    """One step's observations.  Per vehicle ``m.veh`` holds [x_prev, v_prev, x_in, measured,
+    origin ("main" / "ramp"), dv of a full-decel step, braking now]."""
+    dt, veh = m.dt, m.veh
     b = int((t - m.warmup) // SPEED_BIN)
+    v_sum, v_n, t_in, t_out = m.v_sum, m.v_n, m.t_in, m.t_out
+    acc = m.bins.setdefault(b, [0.0, 0]) if in_window else None
     for vid, r in res.items():
         li, off = lane_map[r[_LANE]]
         x, v = r[_POS] + off, r[_SPEED]
-        xp = last_x.get(vid)
-        origin = "ramp" if vid[0] == "r" else "main"
-        if xp is not None and vid in m.measured:
-            t_cross = crossing(t, dt, xp, x, m.x_in[vid])
-            if t_cross is not None:
-                m.t_in[vid] = t_cross
-            t_cross = crossing(t, dt, xp, x, X_OUT)
-            if t_cross is not None:
-                m.t_out[vid] = t_cross
-        last_x[vid] = x
-        vp = last_v.get(vid)
-        last_v[vid] = v
+        s = veh.get(vid)
+        if s is None:
+            s = veh[vid] = [x, v, m.x_in[vid], vid in m.measured, "ramp" if vid[0] == "r" else "main",
+                            m.decel_dv[vid], False]
+            xp = vp = None
+        else:
+            xp, vp = s[0], s[1]
+            s[0], s[1] = x, v
+            if s[3]:
+                x_in = s[2]
+                if xp < x_in <= x:
+                    t_in[vid] = t - dt + dt * (x_in - xp) / (x - xp)
+                if xp < X_OUT <= x:
+                    t_out[vid] = t - dt + dt * (X_OUT - xp) / (x - xp)
         if not in_window:
             continue
         m.fuel_mg += r[_FUEL] * dt
-        if xp is not None and xp < X_OUT <= x:
-            m.through += 1
-        if vp is not None and vp - v > m.decel_dv[vid]:
-            braking.add(vid)
-            if vid not in m.braking_now:
-                m.emergency += 1
-            m.emergency_max = max(m.emergency_max, (vp - v) / dt)
-        if m.x_in[vid] <= x <= X_OUT:
-            m.v_sum[origin] += v
-            m.v_n[origin] += 1
-            if origin == "main":
-                acc = m.bins.setdefault(b, [0.0, 0])
-                acc[0] += v
-                acc[1] += 1
+        if xp is not None:
+            if xp < X_OUT <= x:
+                m.through += 1
+            drop = vp - v
+            if drop > s[5]:
+                if not s[6]:
+                    m.emergency += 1
+                s[6] = True
+                if drop / dt > m.emergency_max:
+                    m.emergency_max = drop / dt
+            else:
+                s[6] = False
+        if s[2] <= x <= X_OUT:
+            o = s[4]
+            v_sum[o] += v
+            v_n[o] += 1
+            if o == "main":
+                acc[0] += v  # type: ignore[index]
+                acc[1] += 1  # type: ignore[index]
         if tracing and li < 2:
             m.trace.append((round(t, 1), round(x, 1), round(v, 2), li, 1 if vid[0] == "r" else 0))
-    m.braking_now = braking
-    for vid in [v for v in last_x if v not in res]:
-        del last_x[vid]
-        last_v.pop(vid, None)
 
 
 def _summary(m: _Meas, P: Params) -> dict[str, Any]:
