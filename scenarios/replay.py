@@ -399,25 +399,33 @@ class Replayer:
         k_end = round(scn.horizon / dt)
 
         pending: list[_Track] = []  # lane changes requested, not yet confirmed
+        k_release = k_end + 1  # the step at which the plan hands its vehicles back
+
+        def release(ids: set[str]) -> None:
+            for vid in ids:
+                if vid in res:  # back to SUMO's own driving
+                    veh_api.setSpeed(vid, -1)
+                    veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
+                    veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
 
         def adopt(plan: Plan, k: int) -> None:
-            nonlocal tracks, replan_at, pending
+            nonlocal tracks, replan_at, pending, k_release
             # Consecutive identical decisions (repeated fallbacks) are named once.
             if not decisions or decisions[-1] != plan.path:
                 decisions.append(plan.path)
                 path.extend(plan.path)
             t = k * dt
             new = _tracks(plan, t, v_max, (k, k_end, dt))
-            for vid in tracks.keys() - new.keys():
-                if vid in res:  # released: back to SUMO's own driving
-                    veh_api.setSpeed(vid, -1)
-                    veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
-                    veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
+            release(tracks.keys() - new.keys())
             for vid in new.keys() - tracks.keys():
                 veh_api.setSpeedMode(vid, SPEED_MODE_PLAN)
                 veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
             tracks = new
             pending = []
+            # The plan holds its vehicles until t_merge + plan_hold (what the proofs cover).
+            k_release = k_end + 1
+            if plan.merge_time is not None and new:
+                k_release = k + math.ceil((float(plan.merge_time) + float(P.plan_hold)) / dt - 1e-9)
             fallback = (not plan.feasible) or plan.path == ("fallback",)
             if scn.target not in tracks and scn.target in res:
                 # R must not merge while the decision is infeasible, even when the plan
@@ -434,6 +442,9 @@ class Replayer:
         get_all, set_speed, measure = veh_api.getAllSubscriptionResults, veh_api.setSpeed, m.measure
         for k in range(1, k_end + 1):
             t = k * dt
+            if k == k_release:
+                release(set(tracks))
+                tracks = {}
             for tr in tracks.values():
                 # A commanded speed persists in SUMO, so an unchanged one (constant
                 # pieces) is not sent again.

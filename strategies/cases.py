@@ -296,8 +296,10 @@ def ramp_adjust(x: Ctx, nb: Neighbourhood, case: str) -> Plan:
         if x.sound:  # Ref-5: p+1 ends no faster than R
             d = ar.max(d, ar.div(pp1.v - p.v, t_r, "(30)"))
         vehicles.append(planned(pp1, "outer", x.accel_for(pp1, -d, t_r)))
+    if nb.pm1 is not None and x.sound:
+        vehicles.append(planned(nb.pm1, "outer", x.const(nb.pm1)))  # Ref-7: p must not reach p−1
     vehicles.append(planned(R, "ramp", x.ramp_profile(R, t_n, a_adj, t_r), t_r, "outer"))
-    return finish(x, nb, vehicles, t_r, x_m, p.v, outer=(p, R, pp1), inner=())
+    return finish(x, nb, vehicles, t_r, x_m, p.v, outer=(nb.pm1, p, R, pp1), inner=())
 
 
 # --------------------------------------------------------------------------------------

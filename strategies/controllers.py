@@ -15,6 +15,7 @@ from .safety import conditions
 from .state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
 
 CONTROLLERS = ("paper", "reference")
+PLAN_CHECK = "plan."  # prefix of the names of the checks on a finished plan (``safety``)
 
 
 def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan | None:
@@ -25,7 +26,7 @@ def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan | N
     try:
         plan = plan_for(x, nb)
         for name, cond in conditions(ar, P, plan):  # one guard each: proofs slice by name
-            x.require(cond, name)
+            x.require(cond, PLAN_CHECK + name)
         return plan
     except Infeasible:
         return None

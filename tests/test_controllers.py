@@ -36,11 +36,10 @@ PATHS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "cav-ramp-adjust-follow-decel": (("cav.ramp_adjust", "ramp.follow_decel"), ("cav.ramp_adjust",)),
     "fallback": (("fallback",), (LC, NL)),
     "lc-direct-gap-both": ((LC, "gap.both"), (LC, "gap.both")),
-    "lc-direct-gap-follow-decel": ((LC, "gap.follow_decel"), (LC, OK)),
+    "lc-direct-gap-follow-decel": ((LC, "gap.follow_decel"), ("catcat.ramp_adjust",)),
     "lc-direct-gap-lead-accel": ((LC, "gap.lead_accel"), (LC, OK)),
     "lc-direct-gap-no-leader": ((LC, NL), (LC, NL)),
-    "lc-direct-gap-no-leader-follow-decel": ((LC, NL, "gap.follow_decel"),
-                                             ("ramp.adjust", "ramp.follow_decel")),
+    "lc-direct-gap-no-leader-follow-decel": ((LC, NL, "gap.follow_decel"), ("ramp.adjust",)),
     "lc-direct-gap-ok": ((LC, OK), (LC, OK)),
     "lc-front-speeds-gap-lead-accel": (("lc.front_speeds", "gap.lead_accel"),
                                        ("lc.front_speeds", "gap.lead_accel")),
@@ -49,7 +48,7 @@ PATHS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
                                         ("lc.rear_yields", "gap.follow_decel")),
     "lc-rear-yields-gap-ok": (("lc.rear_yields", OK), ("lc.rear_yields", OK)),
     "ramp-adjust": (("ramp.adjust",), ("ramp.adjust",)),
-    "ramp-adjust-follow-decel": (("ramp.adjust", "ramp.follow_decel"), (LC, NL, "gap.follow_decel")),
+    "ramp-adjust-follow-decel": (("ramp.adjust", "ramp.follow_decel"), ("catcat.ramp_adjust",)),
 }
 
 SPEC_CASE_IDS = {

@@ -35,18 +35,21 @@ class Domain:
     Defaults are the paper's ranges: mainline speeds 60–100 km/h (§3.1, §3.2.2), ramp
     speeds up to v_ramp, R on the ramp upstream of the acceleration lane, mainline
     vehicles across the control zone and the acceleration lane, every initial same-lane
-    gap ≥ S_safe.  ``post_merge`` is how long after t_merge ``gap.continuous`` looks.
+    gap ≥ S_safe and recoverable by comfortable braking.  ``post_merge`` is how long after
+    t_merge ``gap.continuous`` looks: as long as the plan holds its vehicles.
     """
 
     R_x: tuple[F, F] = (F(-390), F(-1))
     R_v: tuple[F, F] = (F(10), DEFAULT.v_ramp)
     main_x: tuple[F, F] = (F(-700), F(300))
     main_v: tuple[F, F] = (DEFAULT.v_min, DEFAULT.v_max)
-    post_merge: F = F(30)
+    post_merge: F = DEFAULT.plan_hold  # as long as the plan holds its vehicles
 
     def describe(self, P: Params = DEFAULT) -> dict:
         d = {k: [float(a) for a in v] if isinstance(v, tuple) else float(v) for k, v in asdict(self).items()}
-        d["initial_gaps"] = f">= S_safe = {float(P.S_safe)} m in every lane (bumper to bumper)"
+        d["initial_gaps"] = (f">= S_safe = {float(P.S_safe)} m in every lane (bumper to bumper), and a "
+                             "follower closing in can keep S_safe braking at its comfortable decel: "
+                             "gap - S_safe >= (v_f - v_l)^2 / (2 decel_f)")
         d["inner_lane"] = "CAV only"
         d["vehicles"] = "R; p with p-1, p+1 (outer) and q, q+1 (inner) each present or absent; every type"
         d["heavy_flow"] = f"p-1 to p+1 within {float(P.heavy_span)} m (Params.heavy_span)"
@@ -55,11 +58,15 @@ class Domain:
 
 
 def shapes() -> list[Shape]:
-    """Every structurally different neighbourhood the case logic distinguishes."""
+    """Every structurally different neighbourhood the case logic distinguishes.
+
+    Indices are stable (reports, mutants and ``--shapes`` name shapes by index): the
+    ramp-adjust shapes with a p−1 come last, after the 45 of earlier versions.
+    """
     out = []
     opt = (None, "CAV", "CAT")
     for p in ("CAV", "CAT"):
-        for pp1 in opt:  # R a CAV: only p and p+1 enter ramp_adjust
+        for pp1 in opt:  # R a CAV: p−1, p and p+1 enter ramp_adjust
             out.append(Shape("CAV", p, None, pp1, False, False))
     for pp1 in opt:
         out.append(Shape("CAT", "CAT", None, pp1, False, False))
@@ -68,6 +75,10 @@ def shapes() -> list[Shape]:
             for q in (False, True):
                 for qp1 in (False, True):
                     out.append(Shape("CAT", "CAV", pm1, pp1, q, qp1))
+    for R, p in (("CAV", "CAV"), ("CAV", "CAT"), ("CAT", "CAT")):
+        for pm1 in opt[1:]:
+            for pp1 in opt:
+                out.append(Shape(R, p, pm1, pp1, False, False))
     return out
 
 
@@ -94,14 +105,22 @@ def symbolic_state(shape: Shape, dom: Domain, P: Params = DEFAULT) -> tuple[Neig
     for v in (p, pm1, pp1, q, qp1):
         if v is not None:
             cs += rng(v.x, *dom.main_x) + rng(v.v, *dom.main_v)
+    def apart(lead: Vehicle, follow: Vehicle) -> list[z3.BoolRef]:
+        # S_safe, and a follower closing in can still keep it by braking comfortably
+        # (g − S ≥ Δv² / 2b_f): a state on a collision course no controller can undo
+        # — e.g. p+1 1.3 m behind p and 8 m/s faster — is not admissible.
+        g, dv = lead.x - L(lead) - follow.x, follow.v - lead.v
+        b = z3.RealVal(str(P.types[follow.vtype].decel))
+        return [g >= S, z3.Or(dv <= 0, dv * dv <= 2 * b * (g - S))]
+
     if pm1 is not None:
-        cs.append(pm1.x - L(pm1) - p.x >= S)
+        cs += apart(pm1, p)
     if pp1 is not None:
-        cs.append(p.x - L(p) - pp1.x >= S)
+        cs += apart(p, pp1)
     if q is not None:
         cs.append(q.x >= p.x)  # q: the nearest inner vehicle at or ahead of p (Fig. 2)
     if qp1 is not None:
         cs.append(qp1.x < p.x)
     if q is not None and qp1 is not None:
-        cs.append(q.x - L(q) - qp1.x >= S)
+        cs += apart(q, qp1)
     return Neighbourhood(R, p, pm1, pp1, q, qp1), cs

@@ -14,7 +14,7 @@ from fractions import Fraction
 
 import z3
 
-from strategies.controllers import decide_or_fallback
+from strategies.controllers import PLAN_CHECK, decide_or_fallback, fallback
 from strategies.kinematics import common, gap_ge
 from strategies.params import DEFAULT, Params
 from strategies.plan import VehiclePlan
@@ -49,7 +49,7 @@ class Solver:
     domain: list[z3.BoolRef]
     timeout_ms: int = 10_000
     seed: int = 0
-    short_ms: int = 5_000
+    short_ms: int = 1_000  # slices: a cheap try before the next, larger query
     cache: dict = field(default_factory=dict)
 
     def check(self, fs: list[z3.BoolRef], short: bool = False) -> tuple[str, z3.ModelRef | None]:
@@ -173,20 +173,27 @@ class Slicer:
     def guards(self, labels: set[str]) -> list[z3.BoolRef]:
         return [g for g, lab in zip(self.pr.guards, self.pr.labels, strict=True) if lab in labels]
 
+    def case_guards(self) -> list[z3.BoolRef]:
+        """The case logic's guards and reference's checks along it, without the checks
+        on the finished plan (``strategies.safety``: the heavy nonlinear part)."""
+        return [g for g, lab in zip(self.pr.guards, self.pr.labels, strict=True)
+                if not lab.removeprefix("not ").startswith("ref." + PLAN_CHECK)]
+
 
 def hints(obligation: str, detail: str) -> set[str]:
     """Labels of reference's own checks that an obligation instance rests on."""
     if obligation in ("actuation", "speed") and ":" not in detail and " " not in detail:
-        return {f"ref.{obligation}:{detail}"}
+        return {f"ref.plan.{obligation}:{detail}"}
     if obligation == "speed":
-        return {"ref.speed.merge"}
+        return {"ref.plan.speed.merge"}
     if obligation == "lane.end":
-        return {"ref.lane.end"}
+        return {"ref.plan.lane.end"}
     if obligation in ("gap.continuous", "gap.merge", "gap.lane_change"):
         pair = detail.split(":")[-1]
         lane = {"gap.merge": "outer", "gap.lane_change": "inner"}.get(obligation) or detail.split(":")[0]
         a, b = pair.split("~")
-        return {f"ref.gap:{lane}:{a}->{b}", f"ref.gap:{lane}:{b}->{a}", f"ref.speed:{a}", f"ref.speed:{b}"}
+        return {f"ref.plan.gap:{lane}:{a}->{b}", f"ref.plan.gap:{lane}:{b}->{a}", f"ref.plan.speed:{a}",
+                f"ref.plan.speed:{b}"}
     return set()
 
 
@@ -202,7 +209,33 @@ def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], h
         r, m = solver.check(sl.axioms_for(core + g) + g + core, short=True)
         if r == "unsat":
             return r, None
-    return solver.check(pr.axioms + pr.guards + defined(pr) + core)
+    # The case logic's own guards (not reference's plan checks, whose closed-form gap
+    # conditions are the hard nonlinear part of a path condition).
+    g = sl.case_guards() + g
+    r, m = solver.check(sl.axioms_for(core + g) + g + core, short=True)
+    if r == "unsat":
+        return r, None
+    return full(solver, pr, defined(pr) + core)
+
+
+def full(solver: Solver, pr: PathResult, fs: list[z3.BoolRef], guards: list[z3.BoolRef] | None = None
+         ) -> tuple[str, z3.ModelRef | None]:
+    """``fs`` under the path condition (``guards``, default the whole path's).  On the
+    unconditional fallback path a model must also be a state that falls back: one of
+    the checks on the way (``exits``) fails."""
+    guards = pr.guards if guards is None else guards
+    r, m = solver.check(pr.axioms + guards + fs)
+    exits = pr.extra.get("exits")
+    if r != "sat" or not exits:
+        return r, m
+    worst = "unsat"
+    for e in exits:
+        r, m = solver.check(pr.axioms + guards + fs + list(e.axioms) + list(e.pc) + [z3.Not(e.cond)])
+        if r == "sat":
+            return r, m
+        if r == "unknown":
+            worst = r
+    return worst, None
 
 
 def defined(pr: PathResult) -> list[z3.BoolRef]:
@@ -250,10 +283,23 @@ def timed(solver: Solver, pr: PathResult, sl: Slicer, vehicles: dict[str, Vehicl
 
 def explore_shape(controller: str, shape: Shape, dom: Domain, P: Params, timeout_ms: int = 10_000
                   ) -> tuple[Solver, list[PathResult]]:
-    """Every path of the controller's decision for one neighbourhood shape."""
+    """Every path of the controller's decision for one neighbourhood shape.
+
+    The failing side of each of ``reference``'s checks ends in ``fallback`` (its
+    ``exits``); the fallback plan is explored once more, unconditionally — over the
+    whole domain, a weaker hypothesis than any particular way of getting there — and
+    stands for all of them (``extra["exits"]``: how many checks lead to it).
+    """
     nb, dom_cs = symbolic_state(shape, dom, P)
     solver = Solver(dom_cs, timeout_ms)
-    return solver, explore(lambda ar: decide_or_fallback(ar, P, nb, controller), oracle=solver.oracle)
+    paths = explore(lambda ar: decide_or_fallback(ar, P, nb, controller), oracle=solver.oracle)
+    exits = [e for pr in paths for e in pr.exits]
+    if exits:
+        fb = explore(lambda ar: fallback(ar, P, nb.R, controller), oracle=solver.oracle, tag="fb.")
+        for pr in fb:
+            pr.extra["exits"] = exits
+        paths += fb
+    return solver, paths
 
 
 def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Params = DEFAULT,
@@ -282,7 +328,7 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
                 core = [z3.Not(sc.cond)]
                 r, m = solver.check(sl.axioms_for(core) + core, short=True)
                 if r != "unsat":
-                    r, m = solver.check(pr.axioms + list(sc.pc) + core)
+                    r, m = full(solver, pr, core, list(sc.pc))
                 yield _finish(controller, shape, dom, P, plan.path, "defined", f"{sc.what} in Eq {sc.eq}",
                               r, m, names, time.perf_counter() - t0)
         sar = SymArith([])

@@ -55,15 +55,28 @@ def _witnesses(controller: str, shape: Shape, dom: Domain, P: Params, res: Shape
     for pr in paths:
         if pr.error is not None or not [c for c in pr.value.path if c not in res.witnesses]:
             continue
-        r, m = solver.check(pr.axioms + pr.guards + defined(pr))
-        if r != "sat" or m is None:
-            continue
-        for values in candidates(m, names):
-            if in_domain(shape, dom, P, values) and recheck.takes_path(controller, shape, values, P,
-                                                                      pr.value.path):
-                for c in pr.value.path:
-                    res.witnesses.setdefault(c, values)
+        if "exits" in pr.extra:
+            # The unconditional fallback: a witness is a state where one of reference's
+            # checks fails, so that the controller really falls back.
+            queries = [list(e.axioms) + list(e.pc) + [z3.Not(e.cond)] for e in pr.extra["exits"]]
+        else:
+            queries = [pr.axioms + pr.guards + defined(pr)]
+        for q in queries:
+            if _witness(controller, shape, dom, P, res, solver, q, pr.value.path, names):
                 break
+
+
+def _witness(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeResult, solver: Solver,
+             query: list[z3.BoolRef], path: tuple[str, ...], names: list[str]) -> bool:
+    r, m = solver.check(query, short=True)
+    if r != "sat" or m is None:
+        return False
+    for values in candidates(m, names):
+        if in_domain(shape, dom, P, values) and recheck.takes_path(controller, shape, values, P, path):
+            for c in path:
+                res.witnesses.setdefault(c, values)
+            return True
+    return False
 
 
 def prove(controller: str = "reference", dom: Domain | None = None, P: Params = DEFAULT,

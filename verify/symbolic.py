@@ -32,18 +32,31 @@ class SideCondition:
     cond: z3.BoolRef
 
 
+@dataclass(frozen=True)
+class Exit:
+    """A check of ``reference`` on the way: where ``cond`` fails (under ``pc``), the
+    decision is ``fallback``."""
+
+    label: str
+    pc: tuple[z3.BoolRef, ...]
+    axioms: tuple[z3.BoolRef, ...]
+    cond: z3.BoolRef
+
+
 class SymArith:
     """z3-term arithmetic that records guards, axioms and side conditions."""
 
-    def __init__(self, choices: list[bool], oracle: Oracle | None = None) -> None:
+    def __init__(self, choices: list[bool], oracle: Oracle | None = None, tag: str = "") -> None:
         self.choices = list(choices)
         self.pos = 0
         self.guards: list[z3.BoolRef] = []
         self.labels: list[str] = []
         self.axioms: list[z3.BoolRef] = []
         self.side: list[SideCondition] = []
-        self.forced: list[bool] = []  # per decision: was the other side infeasible?
+        self.forced: list[bool] = []  # per decision: is the other side not to be explored?
+        self.exits: list[Exit] = []
         self.oracle = oracle
+        self.tag = tag  # keeps fresh names of separate explorations apart
         self._n = 0
 
     # numbers ----------------------------------------------------------------------
@@ -53,7 +66,7 @@ class SymArith:
 
     def fresh(self, name: str) -> z3.ArithRef:
         self._n += 1
-        return z3.Real(f"{name}!{self._n}")
+        return z3.Real(f"{self.tag}{name}!{self._n}")
 
     def _const(self, e: Any) -> Fraction | None:
         e = z3.simplify(e) if z3.is_expr(e) else e
@@ -127,10 +140,13 @@ class SymArith:
             c = self.choices[self.pos]
             forced = False
         elif label.startswith("ref."):
-            # reference's own checks: both outcomes are assumed possible (no solver
-            # call); a spurious failing side only adds a fallback path.
-            c, forced = True, False
+            # reference's own checks: the failing side raises ``Infeasible`` at once and
+            # ends in ``fallback``, whose plan does not depend on how it got there.  It
+            # is not explored here: ``exits`` records it, and the fallback plan is
+            # explored once, over the whole domain (``verify.engine.explore_shape``).
+            c, forced = True, True
             self.choices.append(c)
+            self.exits.append(Exit(label, tuple(self.guards), tuple(self.axioms), b))
         else:
             c, forced = self._first_feasible(b)
             self.choices.append(c)
@@ -163,6 +179,7 @@ class PathResult:
     value: Any
     error: BaseException | None = None
     extra: dict = field(default_factory=dict)
+    exits: list[Exit] = field(default_factory=list)
 
     @property
     def pc(self) -> list[z3.BoolRef]:
@@ -170,7 +187,7 @@ class PathResult:
 
 
 def explore(run: Callable[[SymArith], Any], oracle: Oracle | None = None,
-            max_paths: int = 10_000) -> list[PathResult]:
+            max_paths: int = 10_000, tag: str = "") -> list[PathResult]:
     """All paths of ``run`` (depth first over choice sequences).
 
     With an ``oracle`` a branch side that is unsatisfiable under the path condition is
@@ -182,14 +199,15 @@ def explore(run: Callable[[SymArith], Any], oracle: Oracle | None = None,
         if len(out) >= max_paths:
             raise RuntimeError(f"more than {max_paths} paths")
         prefix = stack.pop()
-        ar = SymArith(prefix, oracle)
+        ar = SymArith(prefix, oracle, tag)
         err: BaseException | None = None
         value = None
         try:
             value = run(ar)
         except Exception as e:  # noqa: BLE001 - an exception ends the path; it is reported
             err = e
-        out.append(PathResult(ar.choices, ar.guards, ar.labels, ar.axioms, ar.side, value, err))
+        out.append(PathResult(ar.choices, ar.guards, ar.labels, ar.axioms, ar.side, value, err,
+                              exits=ar.exits))
         for i in range(len(prefix), len(ar.choices)):
             if not ar.forced[i]:
                 stack.append(ar.choices[:i] + [not ar.choices[i]])
