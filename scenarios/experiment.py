@@ -95,10 +95,12 @@ CONTROL_X = -300.0  # m on the ramp: where R is handed to the controller
 MAIN_ZONE_HI = 300.0  # m: mainline vehicles up to here are in the controller's state
 MAIN_IN, RAMP_IN, X_OUT = -900.0, -350.0, 650.0  # measured section (front bumper)
 RELEASE_AFTER = 1.0  # s after a plan's last breakpoint / lane change
-REPLAN_PERIOD = 1.0
+HOLD_AS_PROVED = True  # hold plans until t_merge + Params.plan_hold where the controller has one
+REPLAN_PERIOD = 0.5
 STUCK_RELEASE = math.inf  # s at rest before a waiting R is handed to LC2013 (never: gap acceptance)
 RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
 GUARD_REACTION = 0.3  # s: the safety net's reaction time for a planned follower
+ADOPT_HEADROOM = 0.5  # s: extra reaction time the safety net must allow when a plan is adopted
 GAP_REACTION = 0.5  # s: reaction time assumed by gap acceptance (both neighbours)
 WAIT_DECEL = 0.5  # × Table 1 decel: a waiting R can always stop at this rate before the lane end
 WAIT_STOP = 5.0  # m before L_b where a waiting R would come to rest
@@ -107,7 +109,7 @@ LC_CLEAR = 80.0  # m: LC2013 may merge a waiting R only with no planned vehicle 
 # Letting LC2013 merge a waiting R as well (beside gap acceptance) was measured worse at
 # 1400/500 and 1800/600 (600 s, seed 0: mainline delay 8.8 → 59 s and 18.5 → 77 s): off.
 WAIT_LC2013 = False
-DRAIN = 120.0  # s simulated after the last departure so measured vehicles finish
+DRAIN = 120.0  # s at most simulated after the last departure so measured vehicles finish
 SPEED_BIN = 30.0  # s, Fig. 13
 TRACE_EVERY = 5  # steps between trajectory samples (Fig. 9–12)
 TRACE_SPAN = 300.0  # s of trajectories recorded after warm-up
@@ -185,6 +187,7 @@ class ControlStats:
     undefined: int = 0  # a formula undefined at this state (counted per candidate)
     rejected_locked: int = 0  # feasible plans skipped: they name the R of a running plan
     takeovers: int = 0  # mainline vehicles handed from a running plan to a new one (re-checked)
+    held: int = 0  # running plans held longer because a new plan shares a lane with them
     rejected_cross: int = 0  # feasible plans skipped: they conflict with a running plan
     rejected_guard: int = 0  # feasible plans skipped: the safety net would abort them at once
     waited_behind: int = 0  # ramp vehicles put in fallback unasked: an unplanned one was ahead (FIFO)
@@ -249,17 +252,19 @@ def _roles(name: str, nb: Any) -> str:
 
 
 def rebase(tr: Trajectory, tau: float) -> Trajectory:
-    """The trajectory ``tr`` seen from its time ``tau`` on (time 0 = ``tau``), floats."""
-    ps = tr.pieces(FLOAT)
+    """The trajectory ``tr`` seen from its time ``tau`` on (time 0 = ``tau``), floats
+    (the states carried across breakpoints as in ``Trajectory.pieces``)."""
+    segs = [(float(t0), float(a)) for t0, a in tr.segments]
+    x, v = float(tr.x0), float(tr.v0)
     i = 0
-    while i + 1 < len(ps) and float(ps[i + 1].t0) <= tau:
+    while i + 1 < len(segs) and segs[i + 1][0] <= tau:
+        d = segs[i + 1][0] - segs[i][0]
+        x, v = x + v * d + 0.5 * segs[i][1] * d * d, v + segs[i][1] * d
         i += 1
-    pc = ps[i]
-    d = tau - float(pc.t0)
-    x0 = float(pc.x) + float(pc.v) * d + 0.5 * float(pc.a) * d * d
-    v0 = float(pc.v) + float(pc.a) * d
-    segs = [(0.0, float(pc.a))] + [(float(q.t0) - tau, float(q.a)) for q in ps[i + 1:]]
-    return Trajectory(x0, v0, tuple(segs))
+    d = tau - segs[i][0]
+    a = segs[i][1]
+    return Trajectory(x + v * d + 0.5 * a * d * d, v + a * d,
+                      ((0.0, a), *((t0 - tau, b) for t0, b in segs[i + 1:])))
 
 
 _Occ = list[tuple[str, Trajectory, float, float | None]]
@@ -284,15 +289,26 @@ def _occupancies(plan: Plan, tau: float, step: float, ids: set[str] | None = Non
     return out
 
 
+_OCC_CACHE: dict[Any, dict[str, _Occ]] = {}  # cleared at every decision (``Preemptive._ask``)
+
+
 def compatible(new: Plan, old: Plan, tau_old: float, horizon: float, P: Params,
-               old_ids: set[str] | None = None) -> bool:
-    """Every same-lane pair of one vehicle of ``new`` (decided now) and one of ``old``
-    (decided ``tau_old`` s ago) keeps S_safe + margin/2 (the check of
-    ``strategies.safety``) on [0, horizon], closed form (``gaps_hold``); the leader is the
-    vehicle ahead when both first share the lane."""
+               old_ids: set[str] | None = None, tau_new: float = 0.0,
+               new_ids: set[str] | None = None) -> bool:
+    """Every same-lane pair of one vehicle of ``new`` (decided ``tau_new`` s ago, default
+    now) and one of ``old`` (decided ``tau_old`` s ago) keeps S_safe + margin/2 (the check
+    of ``strategies.safety``) on [0, horizon] (s from now), closed form (``gaps_hold``);
+    the leader is the vehicle ahead when both first share the lane.  At the horizon (the
+    earlier release, when both still share the lane) the pair must also be one the
+    follower's own driving can take over: ``handover_ok``.  Only the vehicles in
+    ``old_ids`` / ``new_ids`` if given (those the plans still control)."""
     step = float(P.step)
     s = FLOAT.num(P.S_safe + P.plan_margin / 2)
-    a, b = _occupancies(new, 0.0, step), _occupancies(old, tau_old, step, old_ids)
+    a = _occupancies(new, tau_new, step, new_ids)
+    key = (id(old), round(tau_old, 6), None if old_ids is None else frozenset(old_ids))
+    b = _OCC_CACHE.get(key)
+    if b is None:
+        b = _OCC_CACHE[key] = _occupancies(old, tau_old, step, old_ids)
     for lane, rows in a.items():
         for vid, tv, a0, a1 in rows:
             for wid, tw, b0, b1 in b.get(lane, ()):
@@ -305,13 +321,33 @@ def compatible(new: Plan, old: Plan, tau_old: float, horizon: float, P: Params,
                 vt = (new if lid == vid else old).vehicle(lid).vtype
                 if not gaps_hold(FLOAT, lead, follow, float(P.types[vt].length), lo, hi, s):
                     return False
+                if hi == horizon:
+                    ft = (old if lid == vid else new).vehicle(wid if lid == vid else vid).vtype
+                    g = lead.position(FLOAT, hi) - float(P.types[vt].length) - follow.position(FLOAT, hi)
+                    if not handover_ok(P, g, follow.speed(FLOAT, hi), lead.speed(FLOAT, hi), ft, vt):
+                        return False
     return True
 
 
-def _last(p: Plan) -> float:
-    """A plan's last breakpoint or lane change (s after its decision)."""
-    return max([float(s) for vp in p.vehicles for s, _ in vp.traj.segments]
+def handover_ok(P: Params, gap: float, v_f: float, v_l: float, t_f: str, t_l: str) -> bool:
+    """A pair IDM can take over: a follower closing in on its leader can still match the
+    leader's speed braking at its Table 1 deceleration and stay S_safe behind,
+    (v_f − v_l)² ≤ 2 b_f (gap − S_safe) — the hand-over condition the controller's plan
+    check uses for its own pairs (``strategies.safety``), here for pairs of two plans."""
+    dv = v_f - v_l
+    return dv <= 0.0 or dv * dv <= 2 * float(P.types[t_f].decel) * (gap - float(P.S_safe))
+
+
+def _last(p: Plan, P: Params | None = None) -> float:
+    """A plan's last breakpoint or lane change (s after its decision), or, when the
+    controller's parameters fix how long a plan holds its vehicles after the merge
+    (``Params.plan_hold``: its gaps are checked up to then), t_merge + plan_hold."""
+    last = max([float(s) for vp in p.vehicles for s, _ in vp.traj.segments]
                + [float(vp.lane_change) for vp in p.vehicles if vp.lane_change is not None] + [0.0])
+    hold = getattr(P, "plan_hold", None) if HOLD_AS_PROVED else None
+    if hold is not None and p.merge_time is not None:
+        return max(last, float(p.merge_time) + float(hold) - RELEASE_AFTER)
+    return last
 
 
 class Preemptive:
@@ -402,6 +438,49 @@ class Preemptive:
             if self.merging[vid] == "gap?" and vid in res:  # gap acceptance decided last step
                 veh_api.changeLane(vid, 1, 0.0)
 
+    def _chain(self, pl: Plan, t: float, release: float, shared: set[str]) -> list[_Active] | None:
+        """Can ``pl`` (released at ``release``) run beside the running plans?  Invariant:
+        every two running plans are ``compatible`` up to the earlier of their releases.
+        A running plan A that is compatible with ``pl`` only if it is held (its vehicles
+        keep their final planned speeds) until ``release`` is held, after re-checking A
+        against every other running plan up to the new earlier release.  Returns the
+        plans to hold, or None if ``pl`` conflicts."""
+        P = self.P
+        hold: list[_Active] = []
+        for a in self.active:
+            ids = a.ids - shared
+            if compatible(pl, a.plan, t - a.t_dec, min(a.release_at, release) - t, P, ids):
+                continue
+            if a.release_at < release and compatible(pl, a.plan, t - a.t_dec, release - t, P, ids):
+                hold.append(a)
+                continue
+            return None
+        if not hold:
+            return hold
+        new_rel = {id(a): max(a.release_at, release) if a in hold else a.release_at for a in self.active}
+        for i, a in enumerate(self.active):
+            for b in self.active[i + 1:]:
+                if a not in hold and b not in hold:
+                    continue
+                h_old = min(a.release_at, b.release_at)
+                h_new = min(new_rel[id(a)], new_rel[id(b)])
+                if h_new > h_old and not compatible(a.plan, b.plan, t - b.t_dec, h_new - t, P,
+                                                    b.ids - shared, t - a.t_dec, a.ids - shared):
+                    return None
+        return hold
+
+    def _hold(self, act: _Active, until: float) -> None:
+        """Keep ``act``'s vehicles on their plan (final planned speeds) until ``until``."""
+        if act.release_at >= until:
+            return
+        act.release_at = until
+        self.stats.held += 1
+        k_end = math.ceil(until / self.dt) + 2
+        for vid in act.ids:
+            tr = self.tracks.get(vid)
+            if tr is not None and tr.k0 + len(tr.pv) <= k_end:
+                tr.sample(tr.k0, k_end + 20, self.dt)
+
     def _defer(self, act: _Active, R: str, k: int, res: dict[str, dict[int, Any]]) -> bool:
         """R's merge is blocked by traffic outside the plan: R goes on along its planned
         trajectory on the acceleration lane (the plan's gaps to its planned vehicles hold
@@ -412,17 +491,19 @@ class Preemptive:
         L_b, dt = float(self.P.L_b), self.dt
         if x + 2 * v * dt + v * v / (2 * self.decel[self.vtypes[R]]) >= L_b - WAIT_STOP:
             return False
+        t = k * dt
+        until = t + RELEASE_AFTER
+        if act.release_at < until:
+            # Held longer: the other running plans must stay compatible up to then.
+            for b in self.active:
+                if b is not act and min(act.release_at, b.release_at) < min(until, b.release_at) and \
+                        not compatible(act.plan, b.plan, t - b.t_dec, min(until, b.release_at) - t, self.P,
+                                       b.ids, t - act.t_dec, act.ids):
+                    return False
         if R not in self.deferred:
             self.deferred.add(R)
             self.stats.deferred_merges += 1
-        t = k * dt
-        if act.release_at < t + RELEASE_AFTER:
-            act.release_at = t + RELEASE_AFTER
-            k_end = math.ceil(act.release_at / dt) + 2
-            for vid in act.ids:
-                tr = self.tracks.get(vid)
-                if tr is not None and tr.k0 + len(tr.pv) <= k_end:
-                    tr.sample(tr.k0, k_end + 20, dt)
+        self._hold(act, until)
         return True
 
     def _blocked(self, vid: str, lane: str, res: dict[str, dict[int, Any]]) -> bool:
@@ -487,6 +568,8 @@ class Preemptive:
                     if f not in self.relax_new or f in self.owner:
                         continue
                     gap = xl - self.length[self.vtypes[lead]] - xf
+                    if res[f][_SPEED] > res[lead][_SPEED] + 0.5:
+                        continue  # closing in: IDM's full caution is needed
                     v = max(res[f][_SPEED], 1.0)
                     mg = min(self.min_gap, max(0.5, gap - 0.5))
                     tau = min(self.tau, max(0.1, (gap - mg) / v))
@@ -569,7 +652,7 @@ class Preemptive:
                 continue
             rt = res.get(act.target)
             if rt is not None and self.lane_map[rt[_LANE]][0] == 0 and act.target in act.ids:
-                # R has not merged yet: the plan is void, R is planned afresh at once.
+                # R has not merged yet: the plan is void, R is planned afresh.
                 self._release(veh_api, act, res, t)
                 self.stats.aborts += 1
                 self.stats.aborts_guard += 1
@@ -581,8 +664,9 @@ class Preemptive:
                 self.stats.partial_aborts += 1
 
     def _unsafe(self, res: dict[str, dict[int, Any]], rows: list[list[tuple[float, str]]],
-                only: _Active | None = None) -> list[str]:
-        """Planned vehicles (of ``only`` if given) too close to a leader outside every plan."""
+                only: _Active | None = None, extra: float = 0.0) -> list[str]:
+        """Planned vehicles (of ``only`` if given) too close to a leader outside every plan
+        (``extra`` s of reaction time on top of ``GUARD_REACTION``: headroom at adoption)."""
         S, decel, vtypes = self.S, self.decel, self.vtypes
         hit: list[str] = []
         owner = self.owner
@@ -595,7 +679,7 @@ class Preemptive:
                 tl = vtypes[lead]
                 gap = xl - self.length[tl] - xf
                 brake = vf * vf / (2 * decel[vtypes[f]]) - vl * vl / (2 * decel[tl])
-                if gap < S + GUARD_REACTION * vf + max(0.0, brake):
+                if gap < S + (GUARD_REACTION + extra) * vf + max(0.0, brake):
                     hit.append(f)
         return hit
 
@@ -629,7 +713,7 @@ class Preemptive:
                 self.next_ask[vid] = t  # asked again at once
 
     def _adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int) -> _Active:
-        release = t + _last(p) + RELEASE_AFTER
+        release = t + _last(p, self.P) + RELEASE_AFTER
         new = _tracks(p, t, self.v_max, (k, math.ceil(release / self.dt) + 2, self.dt))
         act = _Active(R, p, set(new), t, release)
         for vid, tr in new.items():
@@ -688,6 +772,7 @@ class Preemptive:
              rows: list[list[tuple[float, str]]], R: str, x_R: float, v_R: float) -> bool:
         st = self.stats
         st.decisions += 1
+        _OCC_CACHE.clear()
         rv = Vehicle(R, self.vtypes[R], "ramp", x_R, v_R)
         outer = tuple(Vehicle(vid, self.vtypes[vid], "outer", x, res[vid][_SPEED])
                       for x, vid in rows[1] if x <= MAIN_ZONE_HI)
@@ -726,9 +811,9 @@ class Preemptive:
             # The running plans keep their guarantees: every vehicle they still control
             # (those ``pl`` takes over excepted) keeps S_safe to every vehicle of ``pl``
             # up to the earlier release (``pl``'s own pairs are checked by ``reference``).
-            release = t + _last(pl) + RELEASE_AFTER
-            if not all(compatible(pl, a.plan, t - a.t_dec, min(a.release_at, release) - t, self.P,
-                                  a.ids - shared) for a in self.active):
+            release = t + _last(pl, self.P) + RELEASE_AFTER
+            touched = self._chain(pl, t, release, shared)
+            if touched is None:
                 st.rejected_cross += 1
                 first_reason = first_reason or "conflicts with a running plan"
                 continue
@@ -739,7 +824,7 @@ class Preemptive:
                 self.tracks.pop(v, None)
                 del self.owner[v]
             act = self._adopt(veh_api, pl, R, t, k)
-            if self._unsafe(res, rows, act):
+            if self._unsafe(res, rows, act, ADOPT_HEADROOM):
                 self._release(veh_api, act, res, t)
                 st.rejected_guard += 1
                 first_reason = first_reason or "safety net"
@@ -749,6 +834,8 @@ class Preemptive:
                         st.aborts += 1
                         st.aborts_guard += 1
                 continue
+            for a in touched:
+                self._hold(a, release)
             st.takeovers += len(taken)
             st.adopted += 1
             st.chained += chained
@@ -813,7 +900,9 @@ class Preemptive:
             tR = self.vtypes[R]
             i = bisect_right(xs, x_R)
             v_stop = math.sqrt(2 * WAIT_DECEL * self.decel[tR] * max(0.0, L_b - WAIT_STOP - x_R))
-            veh_api.setSpeed(R, max(0.0, min(self._seek(res, outer, i, x_R, tR), v_stop)))
+            # At least v_min while it can still stop: R stays within reach of a plan (Eq 15).
+            v_min = float(self.P.v_min)
+            veh_api.setSpeed(R, max(0.0, min(max(self._seek(res, outer, i, x_R, tR), v_min), v_stop)))
             if x_R + v_R * self.dt > L_b:
                 continue
             ok = True
@@ -881,7 +970,8 @@ def _options(spec: RunSpec, net: Path, routes: Path, trip: Path, P: Params) -> l
     opts = sumo_options(net, routes, P)
     opts[opts.index("--seed") + 1] = str(spec.seed)
     end = spec.warmup + spec.duration + DRAIN
-    return [*opts, "--end", repr(end), "--tripinfo-output", str(trip)]
+    return [*opts, "--end", repr(end), "--tripinfo-output", str(trip),
+            "--tripinfo-output.write-unfinished", "true"]
 
 
 def run(spec: RunSpec, P: Params = DEFAULT) -> dict[str, Any]:
@@ -972,6 +1062,9 @@ def _simulate(
             c0 = time.perf_counter()
             ctl.after_step(veh_api, k, res)
             ctl_time += time.perf_counter() - c0
+        if k >= k_end and k % 10 == 0 and not any(s[3] and s[0] < X_OUT for s in m.veh.values()) \
+                and not sim.getPendingVehicles():
+            break  # the drain is over: every measured vehicle has left the measured section
     pending = len(sim.getPendingVehicles())
     out: dict[str, Any] = {"spec": asdict(spec), "collisions": collisions, "pending_end": pending,
                            "expected": len(deps), "n_measured": len(measured)}

@@ -173,10 +173,10 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
         row["measured_vehicles"] = {st: {"main": sum(p[i]["main_n"] for p in pairs),
                                          "ramp": sum(p[i]["ramp_n"] for p in pairs)} for i, st in per}
         ctl = [b["control"] for _, b in pairs]
-        row["control"] = {k: sum(c[k] for c in ctl) for k in (
-            "decisions", "adopted", "fallback", "rejected_locked", "undefined", "no_candidate",
-            "forced_releases", "aborts", "lane_failures", "ramp_vehicles_fallback")}
+        row["control"] = {k: sum(c.get(k, 0) for c in ctl) for k in CONTROL_COUNTS}
         row["control"]["max_divergence_m"] = max(c["max_divergence_m"] for c in ctl)
+        row["control"]["paths"] = _sum_counts(c.get("paths", {}) for c in ctl)
+        row["control"]["fail_reasons"] = _sum_counts(c.get("fail_reasons", {}) for c in ctl)
         paper = PAPER_TABLE2[(m, r)]
         row["paper_mainline_delay"] = {"none": paper[0], "preemptive": paper[1], "improvement": paper[2]}
         out.append(row)
@@ -184,6 +184,43 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
 
 
 STRATS = ("none", "preemptive")
+CONTROL_COUNTS = (
+    "decisions", "adopted", "chained", "fallback", "rejected_locked", "rejected_cross", "rejected_guard",
+    "takeovers", "undefined", "no_candidate", "waited_behind", "gap_accepts", "deferred_merges", "aborts",
+    "aborts_guard", "partial_aborts", "aborts_lane", "lane_failures", "merged_plan", "merged_gap",
+    "merged_free", "merged_lc2013", "relaxed", "forced_releases", "ramp_vehicles_fallback",
+)
+
+
+def _sum_counts(counts: Any) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for c in counts:
+        for k, v in c.items():
+            out[k] = out.get(k, 0) + v
+    return dict(sorted(out.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def controller_version() -> dict[str, Any]:
+    """Which controller code produced the numbers: a hash of ``strategies/*.py`` as run
+    (the working tree, which may hold uncommitted edits) and the git commit."""
+    import hashlib
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for f in sorted((root / "strategies").glob("*.py")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    out: dict[str, Any] = {"strategies_sha256": h.hexdigest()[:16]}
+    try:
+        git = ["git", "-C", str(root)]
+        out["git_head"] = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True,
+                                         text=True, check=True).stdout.strip()
+        dirty = subprocess.run([*git, "status", "--porcelain", "--", "strategies"], capture_output=True,
+                               text=True, check=True).stdout.strip()
+        out["strategies_uncommitted"] = bool(dirty)
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    return out
 
 
 def _kinds(runs: list[dict[str, Any]]) -> dict[str, int]:
@@ -201,6 +238,7 @@ def table(results: list[dict[str, Any]], cfg: Config) -> dict[str, Any]:
         "duration_s": cfg.duration,
         "warmup_s": cfg.warmup,
         "truck_share": TRUCK_SHARE,
+        "controller": controller_version(),
         "rows": rows(results, cfg),
         "paper": {"mainline_delay": [{"mainline": m, "ramp": r, "none": v[0], "preemptive": v[1],
                                       "improvement": v[2]} for (m, r), v in PAPER_TABLE2.items()],
@@ -259,17 +297,42 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
                      f" {cell('throughput', 1.0, 0)} |"
                      f" {c['none']} / {c['preemptive']} | {e['none']} / {e['preemptive']} |")
     lines += ["", "## Controller bookkeeping (preemptive, summed over seeds)", "",
-              "| mainline | ramp | decisions | adopted | fallback | rejected (locked) | undefined |"
-              " forced releases | plans aborted | ramp veh. with fallback | ramp measured (none / pre) |"
-              " pending at end (none / pre) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "What each mechanism of `scenarios/experiment.py` did (its module docstring defines them)."
+              " decisions: times a ramp vehicle was handed to `reference`; adopted (chained: beside"
+              " another running plan); fallback: decisions with no adoptable plan; rejected: feasible"
+              " plans not adopted (locked / conflicting with a running plan / safety net at once);"
+              " takeovers: mainline vehicles handed from a running plan to a new one after re-checking"
+              " the old plan's gaps; aborts: full (safety net before R merged / blocked lane change) and"
+              " partial (one vehicle left the plan); deferred: R's merge retried after a block;"
+              " merged by: plan / gap acceptance / LC2013 (forced release); relaxed: released vehicles"
+              " given a shorter IDM headway.", "",
+              "| mainline | ramp | decisions | adopted (chained) | fallback |"
+              " rejected lock / cross / net | takeovers | aborts net / lane / partial | deferred |"
+              " merged plan / gap / LC2013 | waited behind | relaxed | undefined |"
+              " ramp measured (none / pre) | pending at end (none / pre) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in doc["rows"]:
         k, mv, b = row["control"], row["measured_vehicles"], row["insertion_backlog"]
-        lines.append(f"| {row['mainline']} | {row['ramp']} | {k['decisions']} | {k['adopted']} |"
-                     f" {k['fallback']} | {k['rejected_locked']} | {k['undefined']} |"
-                     f" {k['forced_releases']} | {k['aborts']} |"
-                     f" {k['ramp_vehicles_fallback']} | {mv['none']['ramp']} / {mv['preemptive']['ramp']} |"
+        rej = f"{k['rejected_locked']} / {k['rejected_cross']} / {k['rejected_guard']}"
+        ab = f"{k['aborts_guard']} / {k['aborts_lane']} / {k['partial_aborts']}"
+        how = f"{k['merged_plan']} / {k['merged_gap']} / {k['merged_free']}"
+        lines.append(f"| {row['mainline']} | {row['ramp']} | {k['decisions']} |"
+                     f" {k['adopted']} ({k['chained']}) | {k['fallback']} | {rej} | {k['takeovers']} |"
+                     f" {ab} | {k['deferred_merges']} | {how} |"
+                     f" {k['waited_behind']} | {k['relaxed']} | {k['undefined']} |"
+                     f" {mv['none']['ramp']} / {mv['preemptive']['ramp']} |"
                      f" {b['none']['pending_end']} / {b['preemptive']['pending_end']} |")
+    lines += ["", "## Why decisions end in fallback (first failing check of the §3.2.1 candidate p)", "",
+              "`fail_reasons` of `scenarios/experiment.py`: for every decision without an adoptable plan,"
+              " the first condition of `strategies.safety` (or `Infeasible` requirement of"
+              " `strategies.cases`) that the §3.2.1 candidate p fails; the path names the case.", "",
+              "| mainline | ramp | most frequent reasons (count) |", "|---|---|---|"]
+    for row in doc["rows"]:
+        top = list(row["control"]["fail_reasons"].items())[:5]
+        cell = "; ".join(f"{k} ({v})" for k, v in top) or "–"
+        lines.append(f"| {row['mainline']} | {row['ramp']} | {cell} |")
+    lines += ["", "Case paths of the adopted plans (all combinations): " + ", ".join(
+        f"`{k}` {v}" for k, v in _sum_counts(row["control"]["paths"] for row in doc["rows"]).items()) + "."]
     lines += ["", "Figures: `fig09-12_*.png` (time–position–speed, outer lane and ramp),"
               " `fig13_mainline_speed.png`, `fig14_mainline_delay.png`.", ""]
     discussion = _discussion(old)
