@@ -95,8 +95,17 @@ CONTROL_X = -300.0  # m on the ramp: where R is handed to the controller
 MAIN_ZONE_HI = 300.0  # m: mainline vehicles up to here are in the controller's state
 MAIN_IN, RAMP_IN, X_OUT = -900.0, -350.0, 650.0  # measured section (front bumper)
 RELEASE_AFTER = 1.0  # s after a plan's last breakpoint / lane change
-HOLD_AS_PROVED = True  # hold plans until t_merge + Params.plan_hold where the controller has one
-REPLAN_PERIOD = 0.5
+# Plans hold their vehicles until t_merge + min(Params.plan_hold, HOLD_CAP).  Releasing
+# before plan_hold keeps the controller's guarantees: after t_merge every planned speed
+# is constant, so the gaps checked up to plan_hold hold before it and a pair that is
+# recoverable then (Ref-11) is recoverable earlier (same speeds, a larger gap).  Holding
+# the full 30 s in traffic keeps slowed vehicles slow long enough to block the next plans.
+HOLD_CAP = 10.0
+REPLAN_PERIOD = 1.0
+# The roadside unit's compute budget per decision: the first MAX_CANDIDATES candidates of
+# the §3.2.1 order (``strategies.controllers.plan`` tries all; ``candidate_rank`` shows
+# which ranks the adopted plans had, ``candidate_cap`` how often the budget ended a search).
+MAX_CANDIDATES = 6
 STUCK_RELEASE = math.inf  # s at rest before a waiting R is handed to LC2013 (never: gap acceptance)
 RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
 GUARD_REACTION = 0.3  # s: the safety net's reaction time for a planned follower
@@ -190,6 +199,7 @@ class ControlStats:
     held: int = 0  # running plans held longer because a new plan shares a lane with them
     rejected_cross: int = 0  # feasible plans skipped: they conflict with a running plan
     rejected_guard: int = 0  # feasible plans skipped: the safety net would abort them at once
+    rejected_slow: int = 0  # feasible plans skipped: a mainline vehicle would end below v_min
     waited_behind: int = 0  # ramp vehicles put in fallback unasked: an unplanned one was ahead (FIFO)
     relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
     gap_accepts: int = 0  # fallback merges into a gap that is already safe
@@ -206,6 +216,8 @@ class ControlStats:
     merged_lc2013: int = 0  # … by LC2013 while waiting (no planned vehicle beside it)
     ramp_vehicles_fallback: int = 0  # ramp vehicles that had at least one fallback
     max_divergence_m: float = 0.0
+    candidate_cap: int = 0  # decisions that stopped at MAX_CANDIDATES candidates
+    candidate_rank: Counter[str] = field(default_factory=Counter)  # §3.2.1 rank of the adopted p
     paths: Counter[str] = field(default_factory=Counter)  # case paths of the adopted plans
     fail_reasons: Counter[str] = field(default_factory=Counter)  # first failing check, §3.2.1 p
     failures: list[dict[str, Any]] = field(default_factory=list)
@@ -344,9 +356,9 @@ def _last(p: Plan, P: Params | None = None) -> float:
     (``Params.plan_hold``: its gaps are checked up to then), t_merge + plan_hold."""
     last = max([float(s) for vp in p.vehicles for s, _ in vp.traj.segments]
                + [float(vp.lane_change) for vp in p.vehicles if vp.lane_change is not None] + [0.0])
-    hold = getattr(P, "plan_hold", None) if HOLD_AS_PROVED else None
+    hold = getattr(P, "plan_hold", None)
     if hold is not None and p.merge_time is not None:
-        return max(last, float(p.merge_time) + float(hold) - RELEASE_AFTER)
+        return max(last, float(p.merge_time) + min(float(hold), HOLD_CAP) - RELEASE_AFTER)
     return last
 
 
@@ -437,6 +449,20 @@ class Preemptive:
         for vid in self.merging:
             if self.merging[vid] == "gap?" and vid in res:  # gap acceptance decided last step
                 veh_api.changeLane(vid, 1, 0.0)
+
+    def _keeps_speed(self, pl: Plan, R: str) -> bool:
+        """No planned mainline vehicle is slowed below min(v_min, its speed now): v_min is
+        the paper's minimum speed of the outer lane (§3.2.2), and a plan holds its vehicles
+        at their final speeds until it ends (an Eq (30) p+1 braking almost to a stop would
+        block the mainline for the whole hold)."""
+        v_min = float(self.P.v_min)
+        for vp in pl.vehicles:
+            if vp.id == R:
+                continue
+            floor = min(v_min, float(vp.traj.v0)) - 1e-9
+            if any(float(pc.v) < floor for pc in vp.traj.pieces(FLOAT)):
+                return False
+        return True
 
     def _chain(self, pl: Plan, t: float, release: float, shared: set[str]) -> list[_Active] | None:
         """Can ``pl`` (released at ``release``) run beside the running plans?  Invariant:
@@ -796,12 +822,20 @@ class Preemptive:
             # Every case merges R at v_merge >= v_min (Eq 15) after accelerating at most at
             # its maximum: from here it cannot do so before the lane end, whatever p is.
             cands, first_reason = [], "lane.end: v_min out of reach before L_b"
-        for p in cands or ():
+        for n_cand, p in enumerate(cands or ()):
+            if n_cand >= MAX_CANDIDATES:
+                st.candidate_cap += 1
+                first_reason = first_reason or "candidate budget"
+                break
             pl, why = try_candidate(self.P, neighbourhood(state, p))
             if pl is None:
                 if "undefined" in why:
                     st.undefined += 1
                 first_reason = first_reason or why
+                continue
+            if not self._keeps_speed(pl, R):
+                st.rejected_slow += 1
+                first_reason = first_reason or "a mainline vehicle would end below v_min"
                 continue
             shared = set(pl.ids) & self.owner.keys()
             if any(self.owner[v].target == v for v in shared):
@@ -837,6 +871,7 @@ class Preemptive:
             for a in touched:
                 self._hold(a, release)
             st.takeovers += len(taken)
+            st.candidate_rank[str(n_cand)] += 1
             st.adopted += 1
             st.chained += chained
             st.paths[why] += 1
@@ -1074,7 +1109,9 @@ def _simulate(
     if ctl is not None:
         st = ctl.stats
         out["control"] = {**{k: v for k, v in asdict(st).items()
-                             if k not in ("paths", "failures", "fail_reasons")},
+                             if k not in ("paths", "failures", "fail_reasons", "candidate_rank")},
+                          "candidate_rank": {k: st.candidate_rank[k]
+                                             for k in sorted(st.candidate_rank, key=int)},
                           "paths": dict(sorted(st.paths.items())),
                           "fail_reasons": dict(st.fail_reasons.most_common()),
                           "failures": st.failures[:20]}

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import multiprocessing as mp
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -177,6 +178,8 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
         row["control"]["max_divergence_m"] = max(c["max_divergence_m"] for c in ctl)
         row["control"]["paths"] = _sum_counts(c.get("paths", {}) for c in ctl)
         row["control"]["fail_reasons"] = _sum_counts(c.get("fail_reasons", {}) for c in ctl)
+        ranks = _sum_counts(c.get("candidate_rank", {}) for c in ctl)
+        row["control"]["candidate_rank"] = {k: ranks[k] for k in sorted(ranks, key=int)}
         paper = PAPER_TABLE2[(m, r)]
         row["paper_mainline_delay"] = {"none": paper[0], "preemptive": paper[1], "improvement": paper[2]}
         out.append(row)
@@ -185,7 +188,8 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
 
 STRATS = ("none", "preemptive")
 CONTROL_COUNTS = (
-    "decisions", "adopted", "chained", "fallback", "rejected_locked", "rejected_cross", "rejected_guard",
+    "decisions", "adopted", "chained", "fallback", "rejected_slow", "rejected_locked", "rejected_cross",
+    "rejected_guard", "candidate_cap",
     "takeovers", "undefined", "no_candidate", "waited_behind", "gap_accepts", "deferred_merges", "aborts",
     "aborts_guard", "partial_aborts", "aborts_lane", "lane_failures", "merged_plan", "merged_gap",
     "merged_free", "merged_lc2013", "relaxed", "forced_releases", "ramp_vehicles_fallback",
@@ -266,6 +270,11 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
         "- delay: Eq (33)–(34) over the measured section (mainline x ∈ [−900, 650] m, L = 1550 m at"
         " v_free = 100 km/h; ramp x ∈ [−350, 650] m: 350 m at 60 km/h + 650 m at 100 km/h);"
         " SUMO timeLoss beside.",
+        f"- controller: `strategies/` sha256 {doc.get('controller', {}).get('strategies_sha256', '?')}"
+        f" (git {doc.get('controller', {}).get('git_head', '?')}"
+        f"{', with uncommitted edits' if doc.get('controller', {}).get('strategies_uncommitted') else ''});"
+        f" load average at the start {doc.get('load_start', '?')}, at the end"
+        f" {doc.get('load_end', '?')} (2 cores).",
         "- improvement: Eq (36) per seed, averaged; ci95: Student-t 95 % interval of the per-seed improvement"
         " (t_{0.975, K−1} · s / √K), `–` for one seed.",
         "",
@@ -300,20 +309,21 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
               "What each mechanism of `scenarios/experiment.py` did (its module docstring defines them)."
               " decisions: times a ramp vehicle was handed to `reference`; adopted (chained: beside"
               " another running plan); fallback: decisions with no adoptable plan; rejected: feasible"
-              " plans not adopted (locked / conflicting with a running plan / safety net at once);"
+              " plans not adopted (a mainline vehicle would end below v_min / locked / conflicting with a"
+              " running plan / safety net at once);"
               " takeovers: mainline vehicles handed from a running plan to a new one after re-checking"
               " the old plan's gaps; aborts: full (safety net before R merged / blocked lane change) and"
               " partial (one vehicle left the plan); deferred: R's merge retried after a block;"
               " merged by: plan / gap acceptance / LC2013 (forced release); relaxed: released vehicles"
               " given a shorter IDM headway.", "",
               "| mainline | ramp | decisions | adopted (chained) | fallback |"
-              " rejected lock / cross / net | takeovers | aborts net / lane / partial | deferred |"
+              " rejected slow / lock / cross / net | takeovers | aborts net / lane / partial | deferred |"
               " merged plan / gap / LC2013 | waited behind | relaxed | undefined |"
               " ramp measured (none / pre) | pending at end (none / pre) |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in doc["rows"]:
         k, mv, b = row["control"], row["measured_vehicles"], row["insertion_backlog"]
-        rej = f"{k['rejected_locked']} / {k['rejected_cross']} / {k['rejected_guard']}"
+        rej = f"{k['rejected_slow']} / {k['rejected_locked']} / {k['rejected_cross']} / {k['rejected_guard']}"
         ab = f"{k['aborts_guard']} / {k['aborts_lane']} / {k['partial_aborts']}"
         how = f"{k['merged_plan']} / {k['merged_gap']} / {k['merged_free']}"
         lines.append(f"| {row['mainline']} | {row['ramp']} | {k['decisions']} |"
@@ -331,6 +341,11 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
         top = list(row["control"]["fail_reasons"].items())[:5]
         cell = "; ".join(f"{k} ({v})" for k, v in top) or "–"
         lines.append(f"| {row['mainline']} | {row['ramp']} | {cell} |")
+    ranks = _sum_counts(row["control"]["candidate_rank"] for row in doc["rows"])
+    lines += ["", "§3.2.1 rank of the candidate p of the adopted plans (0 = the §3.2.1 vehicle; all"
+              " combinations): " + ", ".join(f"{k}: {ranks[k]}" for k in sorted(ranks, key=int))
+              + f"; decisions that stopped at the candidate budget:"
+              f" {sum(row['control']['candidate_cap'] for row in doc['rows'])}."]
     lines += ["", "Case paths of the adopted plans (all combinations): " + ", ".join(
         f"`{k}` {v}" for k, v in _sum_counts(row["control"]["paths"] for row in doc["rows"]).items()) + "."]
     lines += ["", "Figures: `fig09-12_*.png` (time–position–speed, outer lane and ramp),"
@@ -421,11 +436,13 @@ def _write_json(path: Path, obj: Any) -> None:
 
 def run(args: Any) -> int:
     cfg = config(bool(getattr(args, "quick", False)), getattr(args, "seeds", None))
+    load0 = round(os.getloadavg()[0], 2)
     t0 = time.perf_counter()
     results = execute(specs(cfg))
     wall = time.perf_counter() - t0
     doc = table(results, cfg)
     doc["wall_s"] = round(wall, 1)
+    doc["load_start"], doc["load_end"] = load0, round(os.getloadavg()[0], 2)
     cfg.out.mkdir(parents=True, exist_ok=True)
     _write_json(cfg.out / "table2.json", doc)
     runs = [{k: v for k, v in r.items() if k not in ("trace", "speed_series")} for r in results]
