@@ -437,10 +437,12 @@ def _write_json(path: Path, obj: Any) -> None:
 def run(args: Any) -> int:
     cfg = config(bool(getattr(args, "quick", False)), getattr(args, "seeds", None))
     load0 = round(os.getloadavg()[0], 2)
+    version = controller_version()  # before the workers import strategies/
     t0 = time.perf_counter()
     results = execute(specs(cfg))
     wall = time.perf_counter() - t0
     doc = table(results, cfg)
+    doc["controller"] = version
     doc["wall_s"] = round(wall, 1)
     doc["load_start"], doc["load_end"] = load0, round(os.getloadavg()[0], 2)
     cfg.out.mkdir(parents=True, exist_ok=True)
