@@ -32,6 +32,8 @@ def ratio(mainline: int, ramp: int, warmup: float, duration: float) -> dict[str,
         res = run(RunSpec(mainline, ramp, strategy, 0, warmup, duration))
         out[f"{strategy}_wall_s"] = time.perf_counter() - t0
         out[f"{strategy}_step_s"] = res["step_time_s"]
+        out[f"{strategy}_control_s"] = res.get("control_time_s", 0.0)
+        out[f"{strategy}_collisions"] = len(res["collisions"])
     out["ratio_wall"] = out["preemptive_wall_s"] / out["none_wall_s"]
     return out
 
@@ -53,13 +55,15 @@ def main() -> None:
     r = ratio(args.combo[0], args.combo[1], 300.0, 3600.0)
     print(f"combination {args.combo[0]}/{args.combo[1]}, 3900 s simulated each:")
     for st in ("none", "preemptive"):
-        print(f"  {st:10s} {r[st + '_wall_s']:7.1f} s wall ({r[st + '_step_s']:.1f} s in simulationStep)")
+        print(f"  {st:10s} {r[st + '_wall_s']:7.1f} s wall ({r[st + '_step_s']:.1f} s in simulationStep,"
+              f" {r[st + '_control_s']:.1f} s in the controller; {r[st + '_collisions']} collisions)")
     print(f"  controlled / uncontrolled = {r['ratio_wall']:.2f} (target <= 2)")
     table = Path("reports/paper/table2.json")
     if table.is_file() and not args.estimate:
         doc = json.loads(table.read_text(encoding="utf-8"))
         print(f"full run (measured, {doc['seeds']} seeds): {doc.get('wall_s', float('nan')) / 60:.1f} min"
-              " (target <= 15 min)")
+              f" (target <= 15 min; load average {doc.get('load_start', '?')} at its start,"
+              f" {doc.get('load_end', '?')} at its end)")
     else:
         est = estimate(args.seeds)
         print(f"full run ESTIMATED from one seed x {args.seeds}: {est / 60:.1f} min (target <= 15 min)")

@@ -101,6 +101,7 @@ RELEASE_AFTER = 1.0  # s after a plan's last breakpoint / lane change
 # recoverable then (Ref-11) is recoverable earlier (same speeds, a larger gap).  Holding
 # the full 30 s in traffic keeps slowed vehicles slow long enough to block the next plans.
 HOLD_CAP = 10.0
+HOLD_MAX = 20.0  # s: a running plan is held at most this long beyond its own release
 REPLAN_PERIOD = 1.0
 # The roadside unit's compute budget per decision: the first MAX_CANDIDATES candidates of
 # the §3.2.1 order (``strategies.controllers.plan`` tries all; ``candidate_rank`` shows
@@ -184,6 +185,7 @@ class _Active:
     ids: set[str]  # vehicles it still controls (another plan may take one over, see ``_ask``)
     t_dec: float
     release_at: float
+    release0: float  # as adopted; holds extend ``release_at`` by at most HOLD_MAX
 
 
 @dataclass
@@ -477,7 +479,8 @@ class Preemptive:
             ids = a.ids - shared
             if compatible(pl, a.plan, t - a.t_dec, min(a.release_at, release) - t, P, ids):
                 continue
-            if a.release_at < release and compatible(pl, a.plan, t - a.t_dec, release - t, P, ids):
+            if a.release_at < release <= a.release0 + HOLD_MAX and \
+                    compatible(pl, a.plan, t - a.t_dec, release - t, P, ids):
                 hold.append(a)
                 continue
             return None
@@ -562,9 +565,11 @@ class Preemptive:
     def after_step(self, veh_api: Any, k: int, res: dict[str, dict[int, Any]]) -> None:
         t = k * self.dt
         lane_map = self.lane_map
+        gone = []
         for vid, tr in self.tracks.items():
             r = res.get(vid)
             if r is None:
+                gone.append(vid)  # left the network: no plan controls it any more
                 continue
             if tr.requested and not tr.changed:
                 _complete_lane_change(veh_api, self.geo, self._m, tr, r)  # type: ignore[arg-type]
@@ -572,7 +577,12 @@ class Preemptive:
             d = abs(r[_POS] + off - tr.px[min(k - tr.k0, len(tr.px) - 1)])
             if d > self.stats.max_divergence_m:
                 self.stats.max_divergence_m = d
-        for act in [a for a in self.active if t + 1e-9 >= a.release_at]:
+        for vid in gone:
+            del self.tracks[vid]
+            act = self.owner.pop(vid, None)
+            if act is not None:
+                act.ids.discard(vid)
+        for act in [a for a in self.active if t + 1e-9 >= a.release_at or not a.ids]:
             self._release(veh_api, act, res, t)
         self._merged(veh_api, res)
         rows = self._lanes(res)
@@ -741,7 +751,7 @@ class Preemptive:
     def _adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int) -> _Active:
         release = t + _last(p, self.P) + RELEASE_AFTER
         new = _tracks(p, t, self.v_max, (k, math.ceil(release / self.dt) + 2, self.dt))
-        act = _Active(R, p, set(new), t, release)
+        act = _Active(R, p, set(new), t, release, release)
         for vid, tr in new.items():
             tr.k0 = k  # sample index 0 is the decision step
             self.tracks[vid] = tr

@@ -189,7 +189,7 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
 STRATS = ("none", "preemptive")
 CONTROL_COUNTS = (
     "decisions", "adopted", "chained", "fallback", "rejected_slow", "rejected_locked", "rejected_cross",
-    "rejected_guard", "candidate_cap",
+    "rejected_guard", "candidate_cap", "held",
     "takeovers", "undefined", "no_candidate", "waited_behind", "gap_accepts", "deferred_merges", "aborts",
     "aborts_guard", "partial_aborts", "aborts_lane", "lane_failures", "merged_plan", "merged_gap",
     "merged_free", "merged_lc2013", "relaxed", "forced_releases", "ramp_vehicles_fallback",
