@@ -102,6 +102,7 @@ RELEASE_AFTER = 1.0  # s after a plan's last breakpoint / lane change
 # the full 30 s in traffic keeps slowed vehicles slow long enough to block the next plans.
 HOLD_CAP = 10.0
 HOLD_MAX = 20.0  # s: a running plan is held at most this long beyond its own release
+MAX_PLAN_TIME = 60.0  # s: plans whose last breakpoint / lane change comes later are not adopted
 REPLAN_PERIOD = 1.0
 # The roadside unit's compute budget per decision: the first MAX_CANDIDATES candidates of
 # the §3.2.1 order (``strategies.controllers.plan`` tries all; ``candidate_rank`` shows
@@ -202,6 +203,7 @@ class ControlStats:
     rejected_cross: int = 0  # feasible plans skipped: they conflict with a running plan
     rejected_guard: int = 0  # feasible plans skipped: the safety net would abort them at once
     rejected_slow: int = 0  # feasible plans skipped: a mainline vehicle would end below v_min
+    rejected_long: int = 0  # feasible plans skipped: last breakpoint beyond MAX_PLAN_TIME
     waited_behind: int = 0  # ramp vehicles put in fallback unasked: an unplanned one was ahead (FIFO)
     relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
     gap_accepts: int = 0  # fallback merges into a gap that is already safe
@@ -842,6 +844,12 @@ class Preemptive:
                 if "undefined" in why:
                     st.undefined += 1
                 first_reason = first_reason or why
+                continue
+            if _last(pl) > MAX_PLAN_TIME:
+                # e.g. a lane change at S_p / v_p of a p crawling in a jam: no roadside unit
+                # commits vehicles that far ahead (and the per-step samples would not fit).
+                st.rejected_long += 1
+                first_reason = first_reason or "plan longer than MAX_PLAN_TIME"
                 continue
             if not self._keeps_speed(pl, R):
                 st.rejected_slow += 1
