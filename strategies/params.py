@@ -57,8 +57,7 @@ class Params:
     # the margin absorbs the replay's tracking error (SUMO-NOTES: ~1 mm over 30 s).
     plan_margin: F = F(5, 100)
     # How long after t_merge a plan keeps its vehicles; then they return to their own
-    # driving (IDM).  Every planned gap is checked up to then, and the hand-over state
-    # must be one IDM can recover from (``strategies.safety``).
+    # driving (IDM).  The proofs' post-merge horizon (``verify.domain.Domain``).
     plan_hold: F = F(30)
     # ``fallback``: R brakes at this comfortable rate to rest ``fallback_stop`` m before L_b.
     fallback_decel: F = F(1)

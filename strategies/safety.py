@@ -9,7 +9,7 @@ it everywhere, so the unclamped ``pieces`` used for the gaps are the physical mo
 from __future__ import annotations
 
 from .arith import Arith, Bool, Num
-from .kinematics import Piece, common, gaps_hold
+from .kinematics import common, gaps_hold
 from .params import Params
 from .plan import Plan
 
@@ -46,15 +46,12 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
         vm, xm = plan.v_merge, plan.merge_x
         out.append(("speed.merge", ar.and_(ar.le(ar.num(P.v_min), vm), ar.le(vm, v_max))))
         out.append(("lane.end", ar.and_(ar.le(zero, xm), ar.le(xm + vm * ar.num(P.step), ar.num(P.L_b)))))
-    # The plan holds its vehicles until H = t_merge + plan_hold (a plan without a merge:
-    # for ever); gaps are checked up to H, and at H each pair must be one the follower's
-    # own driving can take over.
-    H = None if plan.merge_time is None else plan.merge_time + ar.num(P.plan_hold)
+    # Gaps are checked for every t >= 0 under the plan's final speeds, not only until the
+    # plan hands its vehicles back (t_merge + plan_hold): so no planned follower is closing
+    # in on its leader when its own driving takes over, and the proofs' horizon is covered.
     for lane, lead, follow in lane_pairs(plan):
         oa, ob = occupancy(ar, P, plan, lead, lane), occupancy(ar, P, plan, follow, lane)
         lo, hi = common(ar, *oa, *ob)  # type: ignore[misc]
-        if H is not None:
-            hi = H if hi is None else ar.min(hi, H)
         lv, fv = plan.vehicle(lead), plan.vehicle(follow)
         # The formulas plan gaps to S_safe + plan_margin; checking at half the margin keeps
         # float rounding from flipping the decision (the proofs use S_safe itself).
@@ -62,20 +59,7 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
                        ar.num(P.S_safe + P.plan_margin / 2))
         nonempty = ar.lt(lo, hi) if hi is not None else ar.le(lo, lo)
         out.append((f"gap:{lane}:{follow}->{lead}", ar.or_(ar.not_(nonempty), ok)))
-        if H is not None and oa[1] is None and ob[1] is None:  # both still in the lane at H
-            out.append((f"handover:{lane}:{follow}->{lead}", recoverable(
-                ar, P, lv.traj.pieces(ar)[-1], fv.traj.pieces(ar)[-1], ar.num(P.types[lv.vtype].length),
-                ar.num(P.types[fv.vtype].decel), H)))
     return out
-
-
-def recoverable(ar: Arith, P: Params, lead: Piece, follow: Piece, length: Num, decel: Num, t: Num) -> Bool:
-    """At t the follower, braking at its comfortable ``decel`` behind a leader that keeps
-    its speed, still stays S_safe behind: g − S_safe ≥ (v_f − v_l)² / (2 b_f) when it is
-    closing in (the pieces are the last ones, valid at t)."""
-    g = lead.position(ar, t) - length - follow.position(ar, t)
-    dv = follow.speed(ar, t) - lead.speed(ar, t)
-    return ar.or_(ar.le(dv, ar.num(0)), ar.le(dv * dv, 2 * decel * (g - ar.num(P.S_safe))))
 
 
 def plan_ok(ar: Arith, P: Params, plan: Plan) -> Bool:

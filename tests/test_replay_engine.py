@@ -36,6 +36,10 @@ def plan_of(*vps: VehiclePlan) -> Plan:
 
 @pytest.fixture(scope="module")
 def rp():
+    import libsumo
+
+    if libsumo.isLoaded():  # left running by an earlier module: this one counts its own start
+        libsumo.close()
     with Replayer() as r:
         yield r
 

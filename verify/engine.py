@@ -15,9 +15,10 @@ from fractions import Fraction
 import z3
 
 from strategies.controllers import PLAN_CHECK, decide_or_fallback, fallback
-from strategies.kinematics import common, gap_ge
+from strategies.kinematics import Piece, common, gap_ge
 from strategies.params import DEFAULT, Params
-from strategies.plan import VehiclePlan
+from strategies.plan import Plan, VehiclePlan
+from strategies.safety import occupancy as safety_occupancy
 
 from . import recheck
 from .domain import Domain, Shape, symbolic_state
@@ -52,21 +53,25 @@ class Solver:
     short_ms: int = 1_000  # slices: a cheap try before the next, larger query
     cache: dict = field(default_factory=dict)
 
-    def check(self, fs: list[z3.BoolRef], short: bool = False) -> tuple[str, z3.ModelRef | None]:
+    def check(self, fs: list[z3.BoolRef], short: bool = False, ms: int | None = None
+              ) -> tuple[str, z3.ModelRef | None]:
+        """sat / unsat / unknown of ``fs`` over the domain within ``ms`` (default: the
+        long timeout, or the short one)."""
         # z3 hash-conses terms: re-running the controller on another path rebuilds equal
-        # formulas with equal ids, so a refuted query is never asked twice.
-        # The cache keeps the formulas alive, so their ids cannot be recycled.
-        key = (short, frozenset(f.get_id() for f in fs))
+        # formulas with equal ids, so a refuted query is never asked twice (unsat is
+        # final whatever the timeout).  The cache keeps the formulas alive, so their
+        # ids cannot be recycled.
+        key = frozenset(f.get_id() for f in fs)
         if key in self.cache:
             return self.cache[key][0], None
-        r, m = self._check(fs, short)
+        r, m = self._check(fs, ms if ms is not None else self.short_ms if short else self.timeout_ms)
         if r == "unsat":
             self.cache[key] = (r, list(fs))
         return r, m
 
-    def _check(self, fs: list[z3.BoolRef], short: bool) -> tuple[str, z3.ModelRef | None]:
+    def _check(self, fs: list[z3.BoolRef], ms: int) -> tuple[str, z3.ModelRef | None]:
         s = z3.SolverFor("QF_NRA")
-        s.set("timeout", self.short_ms if short else self.timeout_ms)
+        s.set("timeout", ms)
         s.set("random_seed", self.seed)
         s.add(*self.domain)
         s.add(*fs)
@@ -197,40 +202,48 @@ def hints(obligation: str, detail: str) -> set[str]:
     return set()
 
 
+#: Escalating timeouts (ms) of ``tiered``: nlsat's time on these queries is erratic —
+#: a slice can time out where the whole path condition is refuted at once, and the
+#: other way round — so every query form gets a short try before any gets a long one.
+ROUNDS = (300, 2_000)
+
+
 def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], hint: set[str],
            extra_axioms: list[z3.BoolRef]) -> tuple[str, z3.ModelRef | None]:
-    """unsat on a slice proves; a model is only taken from the full path condition."""
+    """Slices of the path condition (reference's own check of the fact, then the case
+    logic's guards too) and the whole of it, in rounds of growing timeouts.  Dropping
+    hypotheses only weakens a query, so unsat on a slice is final; a model is only ever
+    taken from the whole path condition."""
     core = extra_axioms + viol
-    r, m = solver.check(sl.axioms_for(core) + core, short=True)
-    if r == "unsat":
-        return r, None
     g = sl.guards(hint)
-    if g:
-        r, m = solver.check(sl.axioms_for(core + g) + g + core, short=True)
-        if r == "unsat":
-            return r, None
-    # The case logic's own guards (not reference's plan checks, whose closed-form gap
-    # conditions are the hard nonlinear part of a path condition).
-    g = sl.case_guards() + g
-    r, m = solver.check(sl.axioms_for(core + g) + g + core, short=True)
-    if r == "unsat":
-        return r, None
+    slices = [[], g, sl.case_guards() + g] if g else [[], sl.case_guards()]
+    queries = [sl.axioms_for(core + gs) + gs + core for gs in slices]
+    for ms in ROUNDS:
+        for q in list(queries):
+            r, _ = solver.check(q, ms=ms)
+            if r == "unsat":
+                return r, None
+            if r == "sat":
+                queries.remove(q)  # a slice's model may not be a path state: never again
+        r, m = full(solver, pr, defined(pr) + core, ms=ms)
+        if r != "unknown":
+            return r, m
     return full(solver, pr, defined(pr) + core)
 
 
-def full(solver: Solver, pr: PathResult, fs: list[z3.BoolRef], guards: list[z3.BoolRef] | None = None
-         ) -> tuple[str, z3.ModelRef | None]:
+def full(solver: Solver, pr: PathResult, fs: list[z3.BoolRef], guards: list[z3.BoolRef] | None = None,
+         ms: int | None = None) -> tuple[str, z3.ModelRef | None]:
     """``fs`` under the path condition (``guards``, default the whole path's).  On the
     unconditional fallback path a model must also be a state that falls back: one of
     the checks on the way (``exits``) fails."""
     guards = pr.guards if guards is None else guards
-    r, m = solver.check(pr.axioms + guards + fs)
+    r, m = solver.check(pr.axioms + guards + fs, ms=ms)
     exits = pr.extra.get("exits")
     if r != "sat" or not exits:
         return r, m
     worst = "unsat"
     for e in exits:
-        r, m = solver.check(pr.axioms + guards + fs + list(e.axioms) + list(e.pc) + [z3.Not(e.cond)])
+        r, m = solver.check(pr.axioms + guards + fs + list(e.axioms) + list(e.pc) + [z3.Not(e.cond)], ms=ms)
         if r == "sat":
             return r, m
         if r == "unknown":
@@ -246,7 +259,8 @@ def defined(pr: PathResult) -> list[z3.BoolRef]:
 
 
 def timed(solver: Solver, pr: PathResult, sl: Slicer, vehicles: dict[str, VehiclePlan], order: dict,
-          chk: Check, sar: SymArith, hint: set[str], P: Params) -> tuple[str, z3.ModelRef | None]:
+          chk: Check, sar: SymArith, hint: set[str], P: Params, plan: Plan | None = None
+          ) -> tuple[str, z3.ModelRef | None]:
     """∃t in the check's interval violating it, refuted piece pair by piece pair: on each
     the gaps are quadratics in t, which keeps every query small."""
     t = z3.Real("t")
@@ -261,24 +275,50 @@ def timed(solver: Solver, pr: PathResult, sl: Slicer, vehicles: dict[str, Vehicl
     for pa in vehicles[a].traj.pieces(sar):
         for pb in vehicles[b].traj.pieces(sar):
             bounds = [t >= pa.t0, t >= pb.t0] + [t < e for e in (pa.t1, pb.t1) if e is not None]
-            r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms)
-            if r == "unknown" and ordered is not None:
-                # The same fact in closed form (SPEC §3 allows either): on this piece pair the
-                # gap from the planned follower to its planned leader is one quadratic, so
-                # endpoints and vertex decide it; it suffices for "apart".
+            if ordered is not None and plan is not None and sl.guards(hint):
+                # reference checked this pair itself: its closed form is the cheap proof
                 pl, pf = (pa, pb) if ordered == (a, b) else (pb, pa)
-                lo_p, hi_p = common(sar, *common(sar, lo, hi, pl.t0, pl.t1), pf.t0, pf.t1)
-                L = sar.num(P.types[vehicles[ordered[0]].vtype].length)
-                ok = gap_ge(sar, pl, pf, L, lo_p, hi_p, sar.num(P.S_safe))
-                nonempty = lo_p < hi_p if hi_p is not None else z3.BoolVal(True)
-                r, m = tiered(solver, pr, sl, [nonempty, z3.Not(ok)], hint, sar.axioms)
-                if r == "sat":  # not a violation of "apart" itself: look for one directly
-                    r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms)
+                r, m = closed_form(solver, pr, sl, plan, lane, ordered, pl, pf, base[:2] + base[3:] + bounds,
+                                   t, hint, sar, P)
+                if r == "unsat":
+                    continue
+            r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms)
             if r == "sat":
                 return r, m
             if r == "unknown":
                 worst = r
     return worst, None
+
+
+def closed_form(solver: Solver, pr: PathResult, sl: Slicer, plan: Plan, lane: str, ordered: tuple[str, str],
+                pl: Piece, pf: Piece, where: list[z3.BoolRef], t: z3.ArithRef, hint: set[str], sar: SymArith,
+                P: Params) -> tuple[str, None]:
+    """When ∃t is too hard: the same fact in closed form (SPEC §3 allows either).
+
+    On one piece pair the gap from the planned follower to its planned leader is one
+    quadratic, so ``gap_ge`` (endpoints and vertex) decides it on an interval.  It is
+    asked on the interval reference's own check uses for this pair (built by the same
+    functions, so z3 sees the same terms as in the guard), and a second query shows that
+    every t of the obligation on this piece pair (``where``) lies in that interval.
+    Both unsat: proved.  Never a counterexample — a closed-form model is no t at which
+    the obligation fails — so anything else is unknown.
+    """
+    lead, follow = ordered
+    oa, ob = safety_occupancy(sar, P, plan, lead, lane), safety_occupancy(sar, P, plan, follow, lane)
+    if oa is None or ob is None:
+        return "unknown", None
+    c0, c1 = common(sar, *common(sar, pl.t0, pl.t1, pf.t0, pf.t1), *common(sar, *oa, *ob))
+    ok = gap_ge(sar, pl, pf, sar.num(P.types[plan.vehicle(lead).vtype].length), c0, c1, sar.num(P.S_safe))
+    empty = c1 < c0 if c1 is not None else z3.BoolVal(False)
+    outside = z3.Or(t < c0, t > c1) if c1 is not None else t < c0
+    g = sl.guards(hint)
+    for core in ([z3.Not(z3.Or(empty, ok))], where + [outside]):
+        core = sar.axioms + core
+        # Quick tries only: with the guard's own terms this is easy when it works at all.
+        if not any(solver.check(sl.axioms_for(core + gs) + gs + core, ms=ms)[0] == "unsat"
+                   for gs, ms in ((g, 500), (sl.case_guards() + g, 1_000))):
+            return "unknown", None
+    return "unsat", None
 
 
 def explore_shape(controller: str, shape: Shape, dom: Domain, P: Params, timeout_ms: int = 10_000
@@ -341,7 +381,7 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
             if chk.interval is None:
                 r, m = tiered(solver, pr, sl, [z3.Not(chk.holds(sar, None))], hint, sar.axioms)
             else:
-                r, m = timed(solver, pr, sl, vehicles, plan.order, chk, sar, hint, P)
+                r, m = timed(solver, pr, sl, vehicles, plan.order, chk, sar, hint, P, plan)
             yield _finish(controller, shape, dom, P, plan.path, chk.obligation, chk.detail, r, m, names,
                           time.perf_counter() - t0)
 

@@ -177,7 +177,8 @@ class Mutant:
     edits: tuple[Edit, ...]
     shapes: tuple[int, ...]  # indices into verify.domain.shapes() where the code is reached
     what: str
-    expect: str = ""  # the obligation expected to catch it, or why it should survive
+    expect: str = ""  # the obligation expected to catch it
+    equivalent: str = ""  # why no obligation can catch it (then it does not count)
 
 
 @dataclass
@@ -220,8 +221,16 @@ def applied(m: Mutant) -> Iterator[Hits]:
 
 # --------------------------------------------------------------------------------------
 # The catalogue.  Shapes (verify.domain.shapes()): 0 R=CAV p=CAV alone; 1 with p+1 CAV;
-# 6 R=CAT p=CAT alone; 9 R=CAT p=CAV alone (lane change, no neighbours); 10 with q+1;
-# 11 with q.  See benchmarks/mutants.py for the kill rate.
+# 3 R=CAV p=CAT alone; 4 with p+1 CAV; 6 R=CAT p=CAT alone; 9 R=CAT p=CAV alone (lane
+# change, no neighbours); 10 with q+1; 11 with q; 45 R=CAV p=CAV with p−1 CAV.
+# See benchmarks/mutants.py for the kill rate.
+#
+# A fault in the case formulas behind reference's plan check is masked by design: the
+# check rejects the bad plan and reference falls back, safely.  Such a mutant is not a
+# fault of the controller's safety, so each case-logic fault appears as its ``nocheck.``
+# twin (the same edit with the plan check removed): that tests the proofs see the
+# fault itself.  Mutants equivalent for the proofs are run and reported, but carry the
+# reason in ``equivalent`` and do not count in the score.
 
 C, S_, K = "strategies.cases", "strategies.safety", "strategies.controllers"
 
@@ -232,6 +241,11 @@ def _e(module: str, function: str, op: str, k: int = 0, old: str = "", new: str 
 
 NO_CHECK = _e(K, "decide", "drop", old="for name, cond in conditions(ar, P, plan)")
 
+
+def _nocheck(name: str, edit: Edit, shapes: tuple[int, ...], what: str, expect: str) -> Mutant:
+    return Mutant(f"nocheck.{name}", (NO_CHECK, edit), shapes, f"{what}, no plan check", expect)
+
+
 MUTANTS: tuple[Mutant, ...] = (
     # ---- the reference's own plan check (safety.py, controllers.decide) ----------------
     Mutant("safety.drop_actuation", (_e(S_, "conditions", "drop", old="out.append((f'actuation:"),),
@@ -240,19 +254,26 @@ MUTANTS: tuple[Mutant, ...] = (
            (1,), "plan check forgets planned speeds", "speed"),
     Mutant("safety.drop_speed_merge", (_e(S_, "conditions", "drop", old="out.append(('speed.merge'"),),
            (0, 1), "plan check forgets v_merge in [v_min, v_max]",
-           "survives on ramp shapes: v_merge = v_p lies in [v_min, v_max] by the domain"),
+           equivalent="on ramp-adjust paths v_merge = v_p lies in [v_min, v_max] by the domain; on the "
+                      "lane-change paths R merges at a speed the formulas bound"),
     Mutant("safety.drop_lane_end", (_e(S_, "conditions", "drop", old="out.append(('lane.end'"),),
            (0,), "plan check forgets the end of the acceleration lane", "lane.end"),
     Mutant("safety.drop_gaps", (_e(S_, "conditions", "drop", old="out.append((f'gap:"),),
-           (0, 1, 10), "plan check forgets every gap", "equivalent where the case formulas keep the gaps"),
-    Mutant("safety.no_margin", (_e(S_, "conditions", "sub", old="P.S_safe + P.plan_margin", new="P.S_safe"),),
+           (45,), "plan check forgets every gap", "gap.continuous: a held p closes on p-1"),
+    Mutant("safety.gap_length_follower",
+           (_e(S_, "conditions", "sub", old="ar.num(P.types[lv.vtype].length)",
+               new="ar.num(P.types[fv.vtype].length)"),),
+           (4,), "gap check measures with the follower's length (swaps L_CAT and L_CAV)", "gap.continuous"),
+    Mutant("safety.no_margin",
+           (_e(S_, "conditions", "sub", old="P.S_safe + P.plan_margin / 2", new="P.S_safe"),),
            (1,), "gaps checked against S_safe instead of S_safe + margin",
-           "equivalent for the proof (the margin is for the replay's tracking error)"),
+           equivalent="the proofs are against S_safe; the margin absorbs the replay's tracking error"),
     Mutant("safety.lane_end_no_step",
            (_e(S_, "conditions", "sub", old="xm + vm * ar.num(P.step)", new="xm"),),
-           (0,), "lane end without the one-step slack", "equivalent for the proof (slack is for the replay)"),
+           (0,), "lane end without the one-step slack",
+           equivalent="lane.end is x_merge <= L_b; the slack is for the replay's discrete lane change"),
     Mutant("safety.speed_lt_vmax", (_e(S_, "conditions", "flip", k=3),),
-           (1,), "speed check v < v_max instead of v <= v_max", "equivalent: stricter"),
+           (1,), "speed check v < v_max instead of v <= v_max", equivalent="stricter than the obligation"),
     Mutant("safety.speed_swap_zero", (_e(S_, "conditions", "swap", k=2),),
            (0,), "speed check 0 <= v becomes v <= 0", "vacuity: no plan passes, every case unreachable"),
     Mutant("safety.decel_x5",
@@ -262,8 +283,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "lane.end / gap: the printed formulas are not enough"),
     # ---- fallback (controllers.py): not covered by the plan check ----------------------
     Mutant("fallback.halve_decel", (_e(K, "fallback", "sub", old="-b", new="-(b * ar.num(1 / 2))"),),
-           (0,), "fallback brakes at half the rate it planned for",
-           "VERIFIER GAP: fallback lane.end holds vacuously when R never comes to rest"),
+           (0,), "fallback brakes at half the rate it planned for", "lane.end: R never comes to rest"),
     Mutant("fallback.decel_x5", (_e(K, "fallback", "sub", old="ar.num(P.fallback_decel)",
                                     new="ar.num(5 * P.fallback_decel)"),),
            (0,), "fallback brakes at 5 m/s^2", "actuation"),
@@ -272,58 +292,49 @@ MUTANTS: tuple[Mutant, ...] = (
            (0,), "fallback keeps braking past standstill", "speed"),
     Mutant("fallback.moving_flip", (_e(K, "fallback", "swap", k=0),),
            (0,), "fallback: 0 < v becomes v < 0",
-           "equivalent: R.v >= 10 in the domain, the branch goes the same way"),
-    # ---- the case logic (cases.py), behind the plan check -------------------------------
+           equivalent="R.v >= 10 in the domain, the branch goes the same way"),
+    # ---- the case logic (cases.py) not masked by the plan check -------------------------
     Mutant("ramp.drop_require_vp_gt_v0", (_e(C, "ramp_adjust", "drop", old="x.require(ar.lt(v0, p.v)"),),
            (0,), "ramp_adjust without Ref-8's v_p > v0", "defined (division by zero in Eq (24))"),
-    Mutant("ramp.drop_min_amax", (_e(C, "ramp_adjust", "keep0", k=1),),
-           (0,), "a' no longer capped by R's maximum acceleration", "masked by the plan check (actuation)"),
-    Mutant("ramp.drop_S_in_D", (_e(C, "ramp_adjust", "sub", old="S", new="x.c(0)", k=0),),
-           (0,), "Eq (27) without S_safe", "masked by the plan check (gap)"),
-    Mutant("ramp.length_p_as_R", (_e(C, "ramp_adjust", "sub", old="x.length(p)", new="x.length(R)"),),
-           (3,), "Eq (27) with L_R = L_CAV for L_p = L_CAT", "masked by the plan check (gap)"),
-    Mutant("ramp.halve_decel_pp1", (_e(C, "ramp_adjust", "sub", old="-d", new="-x.half(d)"),),
-           (1,), "p+1 brakes at half Eq (30)", "masked by the plan check (gap)"),
-    Mutant("ramp.drop_ref5_max", (_e(C, "ramp_adjust", "keep0", k=2),),
-           (1,), "Ref-5 dropped: p+1 may end faster than R", "masked by the plan check (gap)"),
     Mutant("ramp.D_le", (_e(C, "ramp_adjust", "flip", k=1),),
            (0,), "ramp.D>0 becomes D >= 0", "defined (2 D = 0 divides)"),
     Mutant("ramp.x_merge_half", (_e(C, "ramp_adjust", "sub", old="2 * a_adj", new="4 * a_adj"),),
-           (0,), "Eq (24) halves the merge distance",
-           "VERIFIER GAP: lane.end reads plan.merge_x, not R's position at merge"),
+           (0,), "Eq (24) halves the merge distance", "lane.end / gap.merge from R's own trajectory"),
     Mutant("ramp.drop_pp1_from_plan", (_e(C, "ramp_adjust", "drop", old="vehicles.append(planned(pp1"),),
-           (1,), "p+1 left out of the plan",
-           "VERIFIER GAP: obligations cover planned vehicles only, p+1 goes unchecked"),
+           (1,), "p+1 left out of the plan", "gap.continuous: p+1 checked at its own speed"),
+    Mutant("ramp.drop_pm1_from_plan", (_e(C, "ramp_adjust", "drop", old="vehicles.append(planned(nb.pm1"),),
+           (45,), "Ref-7 dropped: p-1 left out of the speed-regulation plan",
+           "gap.continuous: p-1 checked at its own speed"),
     Mutant("ramp.merge_instant_late", (_e(C, "ramp_adjust", "sub", old="planned(R, 'ramp', "
                                           "x.ramp_profile(R, t_n, a_adj, t_r), t_r, 'outer')",
                                           new="planned(R, 'ramp', x.ramp_profile(R, t_n, a_adj, t_r), "
                                           "t_r + x.c(1), 'outer')"),),
-           (0,), "R changes lanes 1 s after t_merge",
-           "VERIFIER GAP: lane.end/gap.merge use merge_time, not R's lane change"),
-    Mutant("lc.shift_t_lc", (_e(C, "lane_change", "sub", old="planned(p, 'outer', x.const(p), t_lc, 'inner')",
-                                new="planned(p, 'outer', x.const(p), t_lc + x.c(1), 'inner')"),),
-           (10,), "p changes lanes 1 s late", "masked by the plan check"),
-    Mutant("lc.drop_S_in_4", (_e(C, "lane_change", "sub", old="S", new="x.c(0)", k=2),),
-           (10,), "Eq (4) without S_safe", "masked by the plan check (gap)"),
-    Mutant("lc.halve_decel_qp1", (_e(C, "lane_change", "sub", old="-d", new="-x.half(d)"),),
-           (10,), "q+1 brakes at half Eq (4)", "masked by the plan check (gap)"),
-    Mutant("lc.drop_ref2_max", (_e(C, "lane_change", "keep0", k=0),),
-           (10,), "Ref-2: q+1 may end faster than p", "masked by the plan check (gap)"),
+           (0,), "R changes lanes 1 s after t_merge", "lane.end / gap.merge at R's lane change"),
     Mutant("lc.drop_require_upstream", (_e(C, "lane_change", "drop", old="x.require(ar.lt(zero, S_p)"),),
            (10,), "lane change without p upstream of the lane", "defined (t_lc = 0 divides in Eq (4))"),
     Mutant("lc.length_q_as_R", (_e(C, "lane_change", "sub", old="x.length(q)", new="x.length(nb.R)"),),
-           (11,), "Eq (6) with L_CAT for L_q", "equivalent: more conservative"),
-    # ---- the case logic with the plan check removed (second-order mutants) --------------
-    Mutant("nocheck.ramp.drop_S_in_D", (NO_CHECK, _e(C, "ramp_adjust", "sub", old="S", new="x.c(0)", k=0)),
-           (0,), "Eq (27) without S_safe, no plan check", "gap.merge / gap.continuous"),
-    Mutant("nocheck.ramp.drop_min_amax", (NO_CHECK, _e(C, "ramp_adjust", "keep0", k=1)),
-           (0,), "a' not capped, no plan check", "actuation"),
-    Mutant("nocheck.ramp.halve_decel_pp1",
-           (NO_CHECK, _e(C, "ramp_adjust", "sub", old="-d", new="-x.half(d)")),
-           (1,), "p+1 brakes at half Eq (30), no plan check", "gap.merge / gap.continuous"),
-    Mutant("nocheck.lc.halve_decel_qp1",
-           (NO_CHECK, _e(C, "lane_change", "sub", old="-d", new="-x.half(d)")),
-           (10,), "q+1 brakes at half Eq (4), no plan check", "gap.lane_change / gap.continuous"),
+           (11,), "Eq (6) with L_CAT for L_q", equivalent="more conservative: a longer q"),
+    # ---- case-logic faults, with the plan check removed (see above) ---------------------
+    _nocheck("ramp.drop_S_in_D", _e(C, "ramp_adjust", "sub", old="S", new="x.c(0)", k=0), (0,),
+             "Eq (27) without S_safe", "gap.merge / gap.continuous"),
+    _nocheck("ramp.drop_min_amax", _e(C, "ramp_adjust", "keep0", k=1), (0,),
+             "a' not capped by R's maximum acceleration", "actuation"),
+    _nocheck("ramp.halve_decel_pp1", _e(C, "ramp_adjust", "sub", old="-d", new="-x.half(d)"), (1,),
+             "p+1 brakes at half Eq (30)", "gap.merge / gap.continuous"),
+    _nocheck("ramp.length_p_as_R", _e(C, "ramp_adjust", "sub", old="x.length(p)", new="x.length(R)"), (3,),
+             "Eq (27) with L_R = L_CAV for L_p = L_CAT", "gap.merge / gap.continuous"),
+    _nocheck("ramp.drop_ref5_max", _e(C, "ramp_adjust", "keep0", k=2), (1,),
+             "Ref-5 dropped: p+1 may end faster than R", "gap.continuous"),
+    _nocheck("lc.shift_t_lc",
+             _e(C, "lane_change", "sub", old="planned(p, 'outer', x.const(p), t_lc, 'inner')",
+                new="planned(p, 'outer', x.const(p), t_lc + x.c(1), 'inner')"), (10,),
+             "p changes lanes 1 s late", "gap.lane_change / gap.continuous"),
+    _nocheck("lc.drop_S_in_4", _e(C, "lane_change", "sub", old="S", new="x.c(0)", k=2), (10,),
+             "Eq (4) without S_safe", "gap.lane_change"),
+    _nocheck("lc.halve_decel_qp1", _e(C, "lane_change", "sub", old="-d", new="-x.half(d)"), (10,),
+             "q+1 brakes at half Eq (4)", "gap.lane_change / gap.continuous"),
+    _nocheck("lc.drop_ref2_max", _e(C, "lane_change", "keep0", k=0), (10,),
+             "Ref-2 dropped: q+1 may end faster than p", "gap.continuous"),
 )
 
 BY_NAME = {m.name: m for m in MUTANTS}

@@ -42,10 +42,28 @@ def prove_shape(job: tuple[str, Shape, Domain, Params, frozenset[str] | None, in
     findings = list(discharge(controller, shape, dom, P, set(only) if only else None, timeout_ms,
                               (solver, paths)))
     res = ShapeResult(shape, findings, len(paths), [repr(p.error) for p in paths if p.error is not None])
-    if only is None or "vacuity" in only:
-        _witnesses(controller, shape, dom, P, res, solver, paths)
     res.seconds = time.perf_counter() - t0
     return res
+
+
+def _all_witnesses(controller: str, dom: Domain, P: Params, results: list[ShapeResult], timeout_ms: int
+                   ) -> None:
+    """``vacuity`` needs one witness per case id, not one per shape: shapes are visited in
+    order, each explored again (cheap) only while it can still supply a missing case."""
+    reached = {c for r in results for f in r.findings for c in f.path}
+    have: set[str] = set()
+    for r in results:
+        missing = reached - have
+        if not missing:
+            return
+        if not any(c in missing for f in r.findings for c in f.path):
+            continue
+        t0 = time.perf_counter()
+        solver, paths = explore_shape(controller, r.shape, dom, P, timeout_ms)
+        _witnesses(controller, r.shape, dom, P, r, solver, [pr for pr in paths if pr.error is None and any(
+            c in missing for c in pr.value.path)])
+        have |= set(r.witnesses)
+        r.seconds += time.perf_counter() - t0
 
 
 def _witnesses(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeResult, solver: Solver,
@@ -100,6 +118,8 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
             results.append(prove_shape(j))
             if progress:
                 progress(i + 1, len(jobs))
+    if only is None or "vacuity" in only:
+        _all_witnesses(controller, dom, P, results, timeout_ms)
     report = assemble(controller, dom, P, results, case, obligation, time.perf_counter() - t0)
     return report, results
 
