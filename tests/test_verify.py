@@ -20,7 +20,7 @@ from strategies.controllers import decide, decide_or_fallback
 from strategies.params import DEFAULT
 from strategies.state import Vehicle, neighbourhood
 from verify import mutants
-from verify.domain import shapes
+from verify.domain import Domain, shapes
 from verify.obligations import checks
 from verify.prove import prove
 from verify.recheck import neighbourhood as exact_neighbourhood
@@ -249,3 +249,15 @@ def test_paper_proof_is_deterministic() -> None:
     ja = json.dumps(_strip_seconds(a), sort_keys=True)
     assert ja == json.dumps(_strip_seconds(b), sort_keys=True)
     assert a["summary"]["counterexample"] > 0
+
+
+def test_corners_are_deterministic_for_a_seed() -> None:
+    from verify.corners import corners, report
+
+    def once(seed: int) -> str:
+        found = corners("paper", 2, seed, workers=1, shape_list=[shapes()[1]])
+        return json.dumps(_strip_seconds(report("paper", found, 0.0, Domain(), DEFAULT)), sort_keys=True)
+
+    a = once(3)
+    assert a == once(3)
+    assert json.loads(a)["obligations"], "paper has counterexamples on this shape"

@@ -41,6 +41,9 @@ class Finding:
     note: str = ""
 
 
+RLIMIT_PER_MS = 1_000
+
+
 @dataclass
 class Solver:
     """Queries over the domain.  Each query gets a fresh, non-incremental z3 solver:
@@ -70,8 +73,12 @@ class Solver:
         return r, m
 
     def _check(self, fs: list[z3.BoolRef], ms: int) -> tuple[str, z3.ModelRef | None]:
+        # The budget is z3's resource limit, not wall-clock time, so that the same
+        # inputs give the same answers (and bytes) on a loaded machine too: RLIMIT_PER_MS
+        # units are about a millisecond here.  The wall-clock timeout is only a guard.
         s = z3.SolverFor("QF_NRA")
-        s.set("timeout", ms)
+        s.set("rlimit", ms * RLIMIT_PER_MS)
+        s.set("timeout", 20 * ms)
         s.set("random_seed", self.seed)
         s.add(*self.domain)
         s.add(*fs)
@@ -209,7 +216,8 @@ ROUNDS = (300, 2_000)
 
 
 def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], hint: set[str],
-           extra_axioms: list[z3.BoolRef]) -> tuple[str, z3.ModelRef | None]:
+           extra_axioms: list[z3.BoolRef], rounds: tuple[int, ...] = ROUNDS, final: bool = True
+           ) -> tuple[str, z3.ModelRef | None]:
     """Slices of the path condition (reference's own check of the fact, then the case
     logic's guards too) and the whole of it, in rounds of growing timeouts.  Dropping
     hypotheses only weakens a query, so unsat on a slice is final; a model is only ever
@@ -218,7 +226,8 @@ def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], h
     g = sl.guards(hint)
     slices = [[], g, sl.case_guards() + g] if g else [[], sl.case_guards()]
     queries = [sl.axioms_for(core + gs) + gs + core for gs in slices]
-    for ms in ROUNDS:
+    r, m = "unknown", None
+    for ms in rounds:
         for q in list(queries):
             r, _ = solver.check(q, ms=ms)
             if r == "unsat":
@@ -228,7 +237,7 @@ def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], h
         r, m = full(solver, pr, defined(pr) + core, ms=ms)
         if r != "unknown":
             return r, m
-    return full(solver, pr, defined(pr) + core)
+    return full(solver, pr, defined(pr) + core) if final else (r, m)
 
 
 def full(solver: Solver, pr: PathResult, fs: list[z3.BoolRef], guards: list[z3.BoolRef] | None = None,
@@ -275,6 +284,11 @@ def timed(solver: Solver, pr: PathResult, sl: Slicer, vehicles: dict[str, Vehicl
     for pa in vehicles[a].traj.pieces(sar):
         for pb in vehicles[b].traj.pieces(sar):
             bounds = [t >= pa.t0, t >= pb.t0] + [t < e for e in (pa.t1, pb.t1) if e is not None]
+            r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms, rounds=ROUNDS[:1], final=False)
+            if r in ("unsat", "sat"):
+                if r == "sat":
+                    return r, m
+                continue
             if ordered is not None and plan is not None and sl.guards(hint):
                 # reference checked this pair itself: its closed form is the cheap proof
                 pl, pf = (pa, pb) if ordered == (a, b) else (pb, pa)
@@ -282,7 +296,7 @@ def timed(solver: Solver, pr: PathResult, sl: Slicer, vehicles: dict[str, Vehicl
                                    t, hint, sar, P)
                 if r == "unsat":
                     continue
-            r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms)
+            r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms, rounds=ROUNDS[1:])
             if r == "sat":
                 return r, m
             if r == "unknown":
