@@ -26,6 +26,13 @@ def occupancy(ar: Arith, P: Params, plan: Plan, vid: str, lane: str) -> tuple[Nu
     return None
 
 
+def check_spacing(ar: Arith, P: Params) -> Num:
+    """The spacing the plan check demands.  The formulas plan gaps to S_safe +
+    plan_margin; checking at half the margin keeps float rounding from flipping the
+    decision; the proofs are against S_safe itself."""
+    return ar.num(P.S_safe + P.plan_margin / 2)
+
+
 def lane_pairs(plan: Plan) -> list[tuple[str, str, str]]:
     """(lane, leader, follower) for every ordered pair of a lane's front-to-back order."""
     return [(lane, ids[i], ids[j]) for lane, ids in plan.order.items()
@@ -53,10 +60,7 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
         oa, ob = occupancy(ar, P, plan, lead, lane), occupancy(ar, P, plan, follow, lane)
         lo, hi = common(ar, *oa, *ob)  # type: ignore[misc]
         lv, fv = plan.vehicle(lead), plan.vehicle(follow)
-        # The formulas plan gaps to S_safe + plan_margin; checking at half the margin keeps
-        # float rounding from flipping the decision (the proofs use S_safe itself).
-        ok = gaps_hold(ar, lv.traj, fv.traj, ar.num(P.types[lv.vtype].length), lo, hi,
-                       ar.num(P.S_safe + P.plan_margin / 2))
+        ok = gaps_hold(ar, lv.traj, fv.traj, ar.num(P.types[lv.vtype].length), lo, hi, check_spacing(ar, P))
         nonempty = ar.lt(lo, hi) if hi is not None else ar.le(lo, lo)
         out.append((f"gap:{lane}:{follow}->{lead}", ar.or_(ar.not_(nonempty), ok)))
     return out

@@ -18,6 +18,7 @@ from strategies.controllers import PLAN_CHECK, decide_or_fallback, fallback
 from strategies.kinematics import Piece, common, gap_ge
 from strategies.params import DEFAULT, Params
 from strategies.plan import Plan, VehiclePlan
+from strategies.safety import check_spacing
 from strategies.safety import occupancy as safety_occupancy
 
 from . import recheck
@@ -284,11 +285,6 @@ def timed(solver: Solver, pr: PathResult, sl: Slicer, vehicles: dict[str, Vehicl
     for pa in vehicles[a].traj.pieces(sar):
         for pb in vehicles[b].traj.pieces(sar):
             bounds = [t >= pa.t0, t >= pb.t0] + [t < e for e in (pa.t1, pb.t1) if e is not None]
-            r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms, rounds=ROUNDS[:1], final=False)
-            if r in ("unsat", "sat"):
-                if r == "sat":
-                    return r, m
-                continue
             if ordered is not None and plan is not None and sl.guards(hint):
                 # reference checked this pair itself: its closed form is the cheap proof
                 pl, pf = (pa, pb) if ordered == (a, b) else (pb, pa)
@@ -296,7 +292,7 @@ def timed(solver: Solver, pr: PathResult, sl: Slicer, vehicles: dict[str, Vehicl
                                    t, hint, sar, P)
                 if r == "unsat":
                     continue
-            r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms, rounds=ROUNDS[1:])
+            r, m = tiered(solver, pr, sl, base + bounds, hint, sar.axioms)
             if r == "sat":
                 return r, m
             if r == "unknown":
@@ -311,9 +307,10 @@ def closed_form(solver: Solver, pr: PathResult, sl: Slicer, plan: Plan, lane: st
 
     On one piece pair the gap from the planned follower to its planned leader is one
     quadratic, so ``gap_ge`` (endpoints and vertex) decides it on an interval.  It is
-    asked on the interval reference's own check uses for this pair (built by the same
-    functions, so z3 sees the same terms as in the guard), and a second query shows that
-    every t of the obligation on this piece pair (``where``) lies in that interval.
+    asked on the interval and at the spacing reference's own check uses for this pair
+    (built by the same functions, so z3 sees the same terms as in the guard; that
+    spacing exceeds S_safe), and a second query shows that every t of the obligation on
+    this piece pair (``where``) lies in that interval.
     Both unsat: proved.  Never a counterexample — a closed-form model is no t at which
     the obligation fails — so anything else is unknown.
     """
@@ -322,7 +319,8 @@ def closed_form(solver: Solver, pr: PathResult, sl: Slicer, plan: Plan, lane: st
     if oa is None or ob is None:
         return "unknown", None
     c0, c1 = common(sar, *common(sar, pl.t0, pl.t1, pf.t0, pf.t1), *common(sar, *oa, *ob))
-    ok = gap_ge(sar, pl, pf, sar.num(P.types[plan.vehicle(lead).vtype].length), c0, c1, sar.num(P.S_safe))
+    # At the check's own spacing (> S_safe), so that z3 meets the very atoms of the guard.
+    ok = gap_ge(sar, pl, pf, sar.num(P.types[plan.vehicle(lead).vtype].length), c0, c1, check_spacing(sar, P))
     empty = c1 < c0 if c1 is not None else z3.BoolVal(False)
     outside = z3.Or(t < c0, t > c1) if c1 is not None else t < c0
     g = sl.guards(hint)
