@@ -204,6 +204,7 @@ class ControlStats:
     rejected_guard: int = 0  # feasible plans skipped: the safety net would abort them at once
     rejected_slow: int = 0  # feasible plans skipped: a mainline vehicle would end below v_min
     rejected_long: int = 0  # feasible plans skipped: last breakpoint beyond MAX_PLAN_TIME
+    rejected_late: int = 0  # feasible plans skipped: R could not stop before L_b if blocked at x_merge
     waited_behind: int = 0  # ramp vehicles put in fallback unasked: an unplanned one was ahead (FIFO)
     relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
     gap_accepts: int = 0  # fallback merges into a gap that is already safe
@@ -850,6 +851,14 @@ class Preemptive:
                 # commits vehicles that far ahead (and the per-step samples would not fit).
                 st.rejected_long += 1
                 first_reason = first_reason or "plan longer than MAX_PLAN_TIME"
+                continue
+            vm, xm = float(pl.v_merge), float(pl.merge_x)  # type: ignore[arg-type]
+            if xm + vm * self.dt + vm * vm / (2 * self.decel[rv.vtype]) > float(self.P.L_b):
+                # Abortable merges only: if traffic outside the plan blocks R at x_merge, R
+                # must still be able to stop before the lane end at its Table 1 deceleration
+                # (SUMO would stop it dead at the end, and a ramp vehicle behind could not).
+                st.rejected_late += 1
+                first_reason = first_reason or "merge too late to stop before L_b if blocked"
                 continue
             if not self._keeps_speed(pl, R):
                 st.rejected_slow += 1

@@ -189,7 +189,7 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
 STRATS = ("none", "preemptive")
 CONTROL_COUNTS = (
     "decisions", "adopted", "chained", "fallback", "rejected_slow", "rejected_locked", "rejected_cross",
-    "rejected_guard", "rejected_long", "candidate_cap", "held",
+    "rejected_guard", "rejected_long", "rejected_late", "candidate_cap", "held",
     "takeovers", "undefined", "no_candidate", "waited_behind", "gap_accepts", "deferred_merges", "aborts",
     "aborts_guard", "partial_aborts", "aborts_lane", "lane_failures", "merged_plan", "merged_gap",
     "merged_free", "merged_lc2013", "relaxed", "forced_releases", "ramp_vehicles_fallback",
@@ -309,7 +309,8 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
               "What each mechanism of `scenarios/experiment.py` did (its module docstring defines them)."
               " decisions: times a ramp vehicle was handed to `reference`; adopted (chained: beside"
               " another running plan); fallback: decisions with no adoptable plan; rejected: feasible"
-              " plans not adopted (a mainline vehicle would end below v_min / last breakpoint later than"
+              " plans not adopted (R could not stop before the lane end if blocked at its merge point /"
+              " a mainline vehicle would end below v_min / last breakpoint later than"
               " 60 s / locked / conflicting with a running plan / safety net at once);"
               " takeovers: mainline vehicles handed from a running plan to a new one after re-checking"
               " the old plan's gaps; aborts: full (safety net before R merged / blocked lane change) and"
@@ -317,15 +318,15 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
               " merged by: plan / gap acceptance / LC2013 (forced release); relaxed: released vehicles"
               " given a shorter IDM headway.", "",
               "| mainline | ramp | decisions | adopted (chained) | fallback |"
-              " rejected slow / long / lock / cross / net | takeovers | aborts net / lane / partial |"
+              " rejected late / slow / long / lock / cross / net | takeovers | aborts net / lane / partial |"
               " deferred |"
               " merged plan / gap / LC2013 | waited behind | relaxed | undefined |"
               " ramp measured (none / pre) | pending at end (none / pre) |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in doc["rows"]:
         k, mv, b = row["control"], row["measured_vehicles"], row["insertion_backlog"]
-        rej = (f"{k['rejected_slow']} / {k['rejected_long']} / {k['rejected_locked']} / {k['rejected_cross']}"
-               f" / {k['rejected_guard']}")
+        rej = (f"{k['rejected_late']} / {k['rejected_slow']} / {k['rejected_long']} / {k['rejected_locked']}"
+               f" / {k['rejected_cross']} / {k['rejected_guard']}")
         ab = f"{k['aborts_guard']} / {k['aborts_lane']} / {k['partial_aborts']}"
         how = f"{k['merged_plan']} / {k['merged_gap']} / {k['merged_free']}"
         lines.append(f"| {row['mainline']} | {row['ramp']} | {k['decisions']} |"
