@@ -209,6 +209,8 @@ class _Metrics:
     lengths: dict[str, float]
     brake_dv: dict[str, float]  # speed change per step beyond the comfort decel
     target: str
+    decel: dict[str, float] = field(default_factory=dict)  # comfortable, Table 1
+    rows: tuple[list[tuple[float, str]], ...] = ((), (), ())  # type: ignore[assignment]
     prev_v: dict[str, float] = field(default_factory=dict)
     min_gap: tuple[float, float, str, str] | None = None
     open_viol: dict[tuple[str, str], list[Any]] = field(default_factory=dict)
@@ -219,6 +221,7 @@ class _Metrics:
     divergence: float = 0.0
     lane_failures: set[str] = field(default_factory=set)
     merge: tuple[float, float] | None = None
+    monitor_aborts: int = 0
 
     def measure(self, k: int, t: float, res: dict[str, dict[int, Any]], tracks: dict[str, _Track]) -> None:
         # One pass, locals and literal keys: this loop is most of the replay's
@@ -252,6 +255,26 @@ class _Metrics:
                 if li == 1:
                     self.merge = (t, r[POS] + off)
         self._gaps(t, rows)
+        self.rows = rows
+
+    def unsafe_leader(self, tracks: dict[str, _Track], res: dict[str, dict[int, Any]]) -> str | None:
+        """The runtime monitor of ``reference``'s assumption (the proofs' domain): traffic
+        outside a plan keeps its speed.  A planned vehicle follows its plan blind, so as
+        soon as the leader it has in its lane is *not* in the plan and the planned
+        vehicle could no longer keep S_safe behind it braking at its comfortable decel
+        (gap − S_safe < (v_f − v_l)² / 2 b_f), the assumption has failed: the id of that
+        planned follower, else None."""
+        for row in self.rows:
+            for (_, f), (_, lead) in zip(row, row[1:], strict=False):
+                if f not in tracks or lead in tracks:
+                    continue
+                rf, rl = res[f], res[lead]
+                dv = rf[_SPEED] - rl[_SPEED]
+                gap = (rl[_POS] + self.lane_map[rl[_LANE]][1] - self.lengths[lead]
+                       - rf[_POS] - self.lane_map[rf[_LANE]][1])
+                if gap - self.s_safe < (dv * dv / (2 * self.decel[f]) if dv > 0 else 0.0):
+                    return f
+        return None
 
     def _brake(self, vid: str, t: float, decel: float) -> None:
         b = self.braking.get(vid)
@@ -373,6 +396,7 @@ class Replayer:
             lane_map={lid: (LANES.index(lane), off) for lid, (lane, off) in geo.lane_offsets().items()},
             lengths={v.id: float(P.types[v.type].length) for v in scn.vehicles},
             brake_dv={v.id: -(float(P.types[v.type].decel) + 1e-6) * dt for v in scn.vehicles},
+            decel={v.id: float(P.types[v.type].decel) for v in scn.vehicles},
             target=scn.target,
         )
 
@@ -471,6 +495,19 @@ class Replayer:
             if collisions:
                 m.collide(t, collisions, geo)
             measure(k, t, res, tracks)
+            monitored = tracks and controller == "reference" and plan_override is None
+            if monitored and m.unsafe_leader(tracks, res):
+                # The plan's assumption failed: its vehicles go back to their own driving,
+                # R does not merge on it and is asked again (counted as a fallback).
+                release(set(tracks))
+                tracks, pending, k_release = {}, [], k_end + 1
+                m.monitor_aborts += 1
+                decisions.append(("fallback",))
+                path.append("fallback")
+                r = res.get(scn.target)
+                if r is not None and m.lane_map[r[_LANE]][0] == 0:
+                    veh_api.setLaneChangeMode(scn.target, LC_MODE_PLAN)
+                    replan_at = t + REPLAN_PERIOD
             if replan_at is not None and t + EPS_T >= replan_at:
                 r = res.get(scn.target)
                 if r is None or m.lane_map[r[_LANE]][0] != 0:

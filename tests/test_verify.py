@@ -255,7 +255,9 @@ def test_corners_are_deterministic_for_a_seed() -> None:
     from verify.corners import corners, report
 
     def once(seed: int) -> str:
-        found = corners("paper", 2, seed, workers=1, shape_list=[shapes()[1]])
+        # Spawned workers, as the CLI runs it: z3's answers within a resource limit depend
+        # on the terms a process made before, so determinism is per fresh process.
+        found = corners("paper", 2, seed, workers=2, shape_list=[shapes()[1], shapes()[3]])
         return json.dumps(_strip_seconds(report("paper", found, 0.0, Domain(), DEFAULT)), sort_keys=True)
 
     a = once(3)

@@ -135,8 +135,11 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
         short.append(f"reference proof: {s['counterexample']} counterexample, {s['unknown']} unknown")
     if found["reference"]["obligations"]:
         short.append(f"reference corners: {len(found['reference']['obligations'])} counterexamples")
+    # On paper's corner states reference must be safe; it may fall back and leave R
+    # waiting past the horizon (no_merge: not unsafe, but counted and reported).
+    waiting = [r for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"]
     for r in replays["corners"].get("reference", []) + replays["witnesses"]["reference"]:
-        if r["verdict"] != "safe":
+        if r["verdict"] != "safe" and r not in waiting:
             short.append(f"reference replay of {r['source']}: {r['verdict']}")
     for ctl, rs in replays["corpus"].items():
         for r in rs:
@@ -154,7 +157,9 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
         "replays": {k: {c: [_strip(r) | {"expect": r.get("expect")} for r in rs] for c, rs in v.items()}
                     for k, v in replays.items()},
         "timings": timings,
-        "verdict": {"ok": not short, "shortfalls": short},
+        "verdict": {"ok": not short, "shortfalls": short,
+                    "reference_no_merge_on_corner_states": len(waiting),
+                    "corner_states": len(replays["corners"].get("reference", []))},
     }
 
 

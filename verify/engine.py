@@ -155,7 +155,9 @@ def axioms_for(axioms: list[z3.BoolRef], fs: list[z3.BoolRef], memo: dict[int, f
             if "!" in n:
                 defs.setdefault(n, []).append(ax)
     seen: set[str] = set()
-    todo = [n for f in fs for n in _consts(f, memo) if "!" in n]
+    # Sorted: set order follows Python's per-process string hashing, and the order of a
+    # query's hypotheses steers z3 — sorting keeps runs byte-identical.
+    todo = [n for f in fs for n in sorted(_consts(f, memo)) if "!" in n]
     out: list[z3.BoolRef] = []
     taken: set[int] = set()
     while todo:
@@ -167,7 +169,7 @@ def axioms_for(axioms: list[z3.BoolRef], fs: list[z3.BoolRef], memo: dict[int, f
             if ax.get_id() not in taken:
                 taken.add(ax.get_id())
                 out.append(ax)
-                todo += [m for m in _consts(ax, memo) if "!" in m and m not in seen]
+                todo += [m for m in sorted(_consts(ax, memo)) if "!" in m and m not in seen]
     return out
 
 
@@ -324,11 +326,14 @@ def closed_form(solver: Solver, pr: PathResult, sl: Slicer, plan: Plan, lane: st
     empty = c1 < c0 if c1 is not None else z3.BoolVal(False)
     outside = z3.Or(t < c0, t > c1) if c1 is not None else t < c0
     g = sl.guards(hint)
-    for core in ([z3.Not(z3.Or(empty, ok))], where + [outside]):
+    for core, bare in (([z3.Not(z3.Or(empty, ok))], False), (where + [outside], True)):
         core = sar.axioms + core
         # Quick tries only: with the guard's own terms this is easy when it works at all.
-        if not any(solver.check(sl.axioms_for(core + gs) + gs + core, ms=ms)[0] == "unsat"
-                   for gs, ms in ((g, 500), (sl.case_guards() + g, 1_000))):
+        # The interval containment is order reasoning over the same terms: first without
+        # any definitions at all (fewer hypotheses, so its unsat is as final).
+        tries = ([([], 500, False)] if bare else []) + [(g, 500, True), (sl.case_guards() + g, 1_000, True)]
+        if not any(solver.check((sl.axioms_for(core + gs) if ax else []) + gs + core, ms=ms)[0] == "unsat"
+                   for gs, ms, ax in tries):
             return "unknown", None
     return "unsat", None
 

@@ -265,7 +265,7 @@ MUTANTS: tuple[Mutant, ...] = (
                new="ar.num(P.types[fv.vtype].length)"),),
            (4,), "gap check measures with the follower's length (swaps L_CAT and L_CAV)", "gap.continuous"),
     Mutant("safety.no_margin",
-           (_e(S_, "conditions", "sub", old="P.S_safe + P.plan_margin / 2", new="P.S_safe"),),
+           (_e(S_, "check_spacing", "sub", old="P.S_safe + P.plan_margin / 2", new="P.S_safe"),),
            (1,), "gaps checked against S_safe instead of S_safe + margin",
            equivalent="the proofs are against S_safe; the margin absorbs the replay's tracking error"),
     Mutant("safety.lane_end_no_step",
@@ -291,8 +291,7 @@ MUTANTS: tuple[Mutant, ...] = (
                                           new="2 * ar.div(R.v, b, 'fallback')"),),
            (0,), "fallback keeps braking past standstill", "speed"),
     Mutant("fallback.moving_flip", (_e(K, "fallback", "swap", k=0),),
-           (0,), "fallback: 0 < v becomes v < 0",
-           equivalent="R.v >= 10 in the domain, the branch goes the same way"),
+           (0,), "fallback: 0 < v becomes v < 0", "lane.end: R at v >= 10 never brakes"),
     # ---- the case logic (cases.py) not masked by the plan check -------------------------
     Mutant("ramp.drop_require_vp_gt_v0", (_e(C, "ramp_adjust", "drop", old="x.require(ar.lt(v0, p.v)"),),
            (0,), "ramp_adjust without Ref-8's v_p > v0", "defined (division by zero in Eq (24))"),

@@ -80,6 +80,11 @@ def verification(result: dict) -> str:
             lines.append(f"| {r['scenario']} | {ctl} | {' > '.join(r['path'])} | {r['verdict']} | "
                          f"{r.get('expect') or '—'} | {mg.get('value')} |")
     lines += ["", "## Shortfalls", ""] + ([f"- {x}" for x in result["verdict"]["shortfalls"]] or ["none"])
+    v = result["verdict"]
+    if "corner_states" in v:
+        lines += ["", f"`reference` replayed on the {v['corner_states']} corner states of `paper`: "
+                  f"{v['reference_no_merge_on_corner_states']} end in `no_merge` (it fell back and R was "
+                  "still waiting at the horizon) — not unsafe, but not a merge either."]
     return "\n".join(lines) + "\n"
 
 
