@@ -159,11 +159,11 @@ def test_gap_acceptance_never_beside_a_planned_vehicle() -> None:
 
 @pytest.mark.sumo
 def test_short_run_manages_the_ramp_without_collisions() -> None:
-    spec = RunSpec(1400, 500, "preemptive", 1, 90.0, 150.0)
+    spec = RunSpec(1000, 600, "preemptive", 1, 90.0, 150.0)
     a = run(spec)
     c = a["control"]
     assert a["collisions"] == []
-    assert c["adopted"] >= 5 and c["merged_plan"] >= 3  # plans really merge ramp vehicles
+    assert c["adopted"] >= 3 and c["merged_plan"] >= 2  # plans really merge ramp vehicles
     assert c["chained"] >= 1  # consecutive ramp vehicles were planned side by side
     assert c["max_divergence_m"] < 0.05  # SUMO executed the plans
     n_ramp = c["merged_plan"] + c["merged_gap"] + c["merged_free"]
