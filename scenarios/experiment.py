@@ -20,12 +20,17 @@ paper fixes none of them; every mechanism is counted in ``ControlStats``):
     earlier release, closed form (``strategies.kinematics.gaps_hold``) — mainline
     vehicles of a running plan may be taken over by the new one (``takeovers``) only
     under this check (``rejected_cross`` otherwise);
-  - the safety net would not abort it at once (``rejected_guard``).
+  - the safety net would not abort it at once (``rejected_guard``);
+  - R could still stop before the lane end if blocked at x_merge (``rejected_late``), no
+    mainline vehicle is slowed below v_min (``rejected_slow``), and it ends within
+    ``MAX_PLAN_TIME`` (``rejected_long``).
+  At most ``MAX_CANDIDATES`` candidates are tried per decision (``candidate_cap``).
   Adopted plans running beside others are ``chained``.
 * A plan is followed exactly by its vehicles (speed mode 32, lane-change mode 0,
   ``setSpeed`` each step from per-step samples, lane changes at the planned instants with
   the replay's ``moveTo`` fix) until ``RELEASE_AFTER`` s after its last breakpoint / lane
-  change; then its vehicles return to IDM + LC2013, with a relaxed IDM headway when they
+  change, and at least to t_merge + min(plan_hold, ``HOLD_CAP``); then its vehicles return to
+  IDM + LC2013, with a relaxed IDM headway when they
   are closer than IDM's desired gap (``_relax``, ``relaxed``).
 * Safety nets against traffic no plan controls: ``_guard`` (a planned vehicle that could
   no longer stop behind an unplanned leader: before R has merged the plan is aborted
