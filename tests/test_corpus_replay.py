@@ -7,13 +7,14 @@ from typing import Any
 
 import pytest
 
-from scenarios.replay import Replayer, replay_scenario
+from scenarios.replay import Replayer, replay_files, replay_scenario
 from scenarios.scenario import load
 
 pytestmark = pytest.mark.sumo
 
 CORPUS = Path(__file__).resolve().parents[1] / "scenarios" / "corpus"
 FILES = sorted(CORPUS.glob("*.json"))
+CORNERS = sorted((CORPUS / "corners").glob("*.json"))
 CONTROLLERS = ("reference", "paper", "none")
 
 
@@ -64,4 +65,14 @@ def test_cli_replay_corpus_exits_0(capsys) -> None:
 
     assert main(["replay", str(CORPUS), "--controller", "reference"]) == 0
     out = capsys.readouterr().out
-    assert out.count("  safe  ") == len(FILES)
+    assert out.count("  safe  ") == len(FILES) + len(CORNERS)  # the CLI walks sub-folders too
+
+
+@pytest.mark.parametrize("controller", ["reference", "paper"])
+def test_paper_counterexamples_in_the_corpus(controller: str) -> None:
+    """paper's counterexamples stay unsafe with paper and safe with reference."""
+    assert len(CORNERS) >= 5
+    out = replay_files([str(p) for p in CORNERS], controller)
+    for r in out:
+        assert r["verdict"] == r["expect"], (r["source"], r["verdict"])
+        assert (r["verdict"] == "safe") is (controller == "reference")

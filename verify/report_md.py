@@ -88,6 +88,19 @@ def verification(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def why_safe(entry: dict, replay: dict) -> str:
+    """Why a confirmed counterexample of ``paper`` can replay ``safe`` in SUMO."""
+    ob, path = entry["id"], list(entry["path"])
+    if replay["path"] != path:
+        return ("SUMO's run took another path: `paper` picks p by §3.2.1 over the whole state, "
+                "while the counterexample is about the decision for the shape's p")
+    if ob in ("actuation", "speed", "defined", "lane.end"):
+        return (f"`{ob}` is a limit, not a contact: SUMO executes the commanded motion exactly "
+                "(speed mode 32), so the broken limit shows in the proof, not as a collision")
+    return ("the continuous-time gap violation falls between SUMO's 0.1 s steps or is smaller than "
+            "the replay's resolution (closest sampled gap stays >= S_safe; see each file's margin)")
+
+
 def corners_paper(result: dict) -> str:
     entries = result["corners"]["paper"]["obligations"]
     idx = _replay_index(result, "paper")
@@ -109,6 +122,20 @@ def corners_paper(result: dict) -> str:
         mg = (rp.get("min_gap") or {}).get("value")
         lines.append(f"| {ob} | {' > '.join(path)} | {len(es)} | `{name}` | {rp.get('verdict', '—')} "
                      f"(min gap {mg}) | {rr.get('verdict', '—')} |")
+    reasons: dict[str, int] = {}
+    replayed = 0
+    for e in entries:
+        r = idx.get(e["counterexample"]["name"])
+        if r is None:
+            continue
+        replayed += 1
+        if r["verdict"] == "safe":
+            why = why_safe(e, r)
+            reasons[why] = reasons.get(why, 0) + 1
+    lines += ["", "## Where SUMO shows `paper` safe", "",
+              f"{sum(reasons.values())} of {replayed} counterexamples replay `safe` with `paper`. Each is a "
+              "real violation of the printed equations (re-checked exactly); the replay differs because:", ""]
+    lines += [f"- {n} × {why}" for why, n in sorted(reasons.items(), key=lambda kv: -kv[1])] or ["- none"]
     lines += ["", "## Details", ""]
     for (ob, path), es in sorted(by_key.items(), key=lambda kv: (kv[0][1], kv[0][0])):
         small = min(es, key=lambda e: len(e["counterexample"]["vehicles"]))
@@ -121,5 +148,7 @@ def corners_paper(result: dict) -> str:
             lines += ["", f"SUMO with `paper`: **{r['verdict']}**, path {r['path']}, "
                           f"collisions {len(r['collisions'])}, gap violations {len(r['gap_violations'])}, "
                           f"plan divergence {r['plan_divergence_m']} m."]
+            if r["verdict"] == "safe":
+                lines += ["", f"Why SUMO shows no harm: {why_safe(small, r)}."]
         lines.append("")
     return "\n".join(lines) + "\n"
