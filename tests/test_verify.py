@@ -204,6 +204,7 @@ CAUGHT = {  # obligation -> a mutant of verify.mutants that breaks it on a small
     "defined": "ramp.drop_require_vp_gt_v0",
     "gap.merge": "nocheck.ramp.drop_S_in_D",
     "gap.continuous": "nocheck.ramp.drop_S_in_D",
+    "gap.lane_change": "nocheck.lc.drop_S_in_4",
 }
 
 
