@@ -11,6 +11,7 @@ from fractions import Fraction
 
 import z3
 
+from strategies.controllers import decide_or_fallback
 from strategies.params import DEFAULT, Params
 
 from . import recheck
@@ -59,11 +60,56 @@ def _all_witnesses(controller: str, dom: Domain, P: Params, results: list[ShapeR
         if not any(c in missing for f in r.findings for c in f.path):
             continue
         t0 = time.perf_counter()
+        _sampled_witnesses(controller, r.shape, dom, P, r, missing)
+        have |= set(r.witnesses)
+        missing = reached - have
+        if not any(c in missing for f in r.findings for c in f.path):
+            r.seconds += time.perf_counter() - t0
+            continue
         solver, paths = explore_shape(controller, r.shape, dom, P, timeout_ms)
         _witnesses(controller, r.shape, dom, P, r, solver, [pr for pr in paths if pr.error is None and any(
             c in missing for c in pr.value.path)])
         have |= set(r.witnesses)
         r.seconds += time.perf_counter() - t0
+
+
+def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeResult,
+                       missing: set[str], n: int = 400, seed: int = 0) -> None:
+    """Witnesses are states, however found: seeded random states of the domain box,
+    run through the controller over floats, then — for a path with a missing case —
+    confirmed like any other witness (exactly inside the domain, exact run takes the
+    path).  z3 is asked only for what sampling misses."""
+    import random
+
+    from strategies.arith import FLOAT, Undefined
+
+    from .recheck import neighbourhood as concrete
+
+    rng = random.Random(seed)
+    names = state_names(shape)
+    box = {"R.x": dom.R_x, "R.v": dom.R_v}
+    for nm in names:
+        if not nm.startswith("R."):
+            box[nm] = dom.main_x if nm.endswith(".x") else dom.main_v
+    for _ in range(n):
+        if not missing - set(res.witnesses):
+            return
+        draw = {nm: rng.uniform(float(lo), float(hi)) for nm, (lo, hi) in box.items() if nm in names}
+        # Neighbours placed around p (the domain wants p-1 and q ahead, p+1 and q+1 behind).
+        for nm, sign in (("pm1.x", 1), ("q.x", 1), ("pp1.x", -1), ("qp1.x", -1)):
+            if nm in draw:
+                draw[nm] = draw["p.x"] + sign * rng.uniform(0.0, 120.0)
+        values = {nm: Fraction(round(x * 100), 100) for nm, x in draw.items()}
+        if not in_domain(shape, dom, P, values):
+            continue
+        try:
+            path = decide_or_fallback(FLOAT, P, concrete(shape, values, FLOAT), controller).path
+        except Undefined:
+            continue
+        if any(c in missing and c not in res.witnesses for c in path) and recheck.takes_path(
+                controller, shape, values, P, path):
+            for c in path:
+                res.witnesses.setdefault(c, values)
 
 
 def _witnesses(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeResult, solver: Solver,
