@@ -138,6 +138,9 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
     # On paper's corner states reference must be safe; it may fall back and leave R
     # waiting past the horizon (no_merge: not unsafe, but counted and reported).
     waiting = [r for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"]
+    # The fallback witness is a state where R must not merge yet: waiting there is the case.
+    waiting += [r for r in replays["witnesses"]["reference"]
+                if r["verdict"] == "no_merge" and r["source"].endswith("witness-reference-fallback.json")]
     for r in replays["corners"].get("reference", []) + replays["witnesses"]["reference"]:
         if r["verdict"] != "safe" and r not in waiting:
             short.append(f"reference replay of {r['source']}: {r['verdict']}")
@@ -158,7 +161,8 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
                     for k, v in replays.items()},
         "timings": timings,
         "verdict": {"ok": not short, "shortfalls": short,
-                    "reference_no_merge_on_corner_states": len(waiting),
+                    "reference_no_merge_on_corner_states": sum(
+                        1 for r in waiting if "witness-reference-fallback" not in r["source"]),
                     "corner_states": len(replays["corners"].get("reference", []))},
     }
 
