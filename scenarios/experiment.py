@@ -92,7 +92,7 @@ from strategies.cases import Ctx, Infeasible, plan_for
 from strategies.kinematics import Trajectory, gaps_hold
 from strategies.params import DEFAULT, Params
 from strategies.plan import LANES, Plan
-from strategies.safety import conditions
+from strategies.safety import conditions, recoverable
 from strategies.state import MergeState, Vehicle, candidates, neighbourhood
 
 STRATEGIES = ("none", "preemptive")
@@ -354,10 +354,9 @@ def compatible(new: Plan, old: Plan, tau_old: float, horizon: float, P: Params,
 def handover_ok(P: Params, gap: float, v_f: float, v_l: float, t_f: str, t_l: str) -> bool:
     """A pair IDM can take over: a follower closing in on its leader can still match the
     leader's speed braking at its Table 1 deceleration and stay S_safe behind,
-    (v_f − v_l)² ≤ 2 b_f (gap − S_safe) — the hand-over condition the controller's plan
-    check uses for its own pairs (``strategies.safety``), here for pairs of two plans."""
-    dv = v_f - v_l
-    return dv <= 0.0 or dv * dv <= 2 * float(P.types[t_f].decel) * (gap - float(P.S_safe))
+    (v_f − v_l)² ≤ 2 b_f (gap − S_safe) (``strategies.safety.recoverable``), here for
+    pairs of two plans."""
+    return recoverable(FLOAT, P, gap, v_f - v_l, float(P.types[t_f].decel))
 
 
 def _last(p: Plan, P: Params | None = None) -> float:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
-from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,8 +22,9 @@ from xml.sax.saxutils import quoteattr
 from scenarios.network import Geometry, build_network, geometry
 from scenarios.scenario import Scenario
 from strategies.arith import FLOAT
-from strategies.params import Params
+from strategies.params import DEFAULT, Params
 from strategies.plan import LANES, Plan
+from strategies.safety import recoverable
 from strategies.state import MergeState, Vehicle
 
 FORMAT = "mergeproof.replay/1"
@@ -132,16 +132,9 @@ class _Track:
     k0: int = 0
     px: list[float] = field(default_factory=list)
     pv: list[float] = field(default_factory=list)
-    lane_k: int | None = None  # first step index on ``to_lane``
     li_from: int = 0
     li_to: int = 0
-    k_switch: int = 1 << 62  # lane_k, or never
-
-    def state(self, t: float) -> tuple[float, float]:
-        rel = t - self.t_dec
-        i = max(bisect_right(self.starts, rel + EPS_T) - 1, 0)
-        tau = rel - self.starts[i]
-        return self.xs[i] + self.vs[i] * tau + 0.5 * self.accs[i] * tau * tau, self.vs[i] + self.accs[i] * tau
+    k_switch: int = 1 << 62  # first step index on ``to_lane`` (never: no lane change)
 
     def sample(self, k0: int, k_end: int, dt: float) -> None:
         """Planned position and commanded speed (>= 0: a negative speed would hand
@@ -159,12 +152,7 @@ class _Track:
         self.li_from = LANES.index(self.lane)
         self.li_to = self.li_from if self.to_lane is None else LANES.index(self.to_lane)
         if self.lane_change is not None and self.to_lane is not None:
-            self.lane_k = self.k_switch = max(k0, math.ceil((self.lane_change - EPS_T) / dt))
-
-    def lane_at(self, t: float) -> str:
-        if self.lane_change is not None and self.to_lane is not None and t + EPS_T >= self.lane_change:
-            return self.to_lane
-        return self.lane
+            self.k_switch = max(k0, math.ceil((self.lane_change - EPS_T) / dt))
 
 
 def _tracks(
@@ -209,6 +197,7 @@ class _Metrics:
     lengths: dict[str, float]
     brake_dv: dict[str, float]  # speed change per step beyond the comfort decel
     target: str
+    P: Params = DEFAULT
     decel: dict[str, float] = field(default_factory=dict)  # comfortable, Table 1
     rows: tuple[list[tuple[float, str]], ...] = ((), (), ())  # type: ignore[assignment]
     prev_v: dict[str, float] = field(default_factory=dict)
@@ -221,7 +210,6 @@ class _Metrics:
     divergence: float = 0.0
     lane_failures: set[str] = field(default_factory=set)
     merge: tuple[float, float] | None = None
-    monitor_aborts: int = 0
 
     def measure(self, k: int, t: float, res: dict[str, dict[int, Any]], tracks: dict[str, _Track]) -> None:
         # One pass, locals and literal keys: this loop is most of the replay's
@@ -269,10 +257,9 @@ class _Metrics:
                 if f not in tracks or lead in tracks:
                     continue
                 rf, rl = res[f], res[lead]
-                dv = rf[_SPEED] - rl[_SPEED]
                 gap = (rl[_POS] + self.lane_map[rl[_LANE]][1] - self.lengths[lead]
                        - rf[_POS] - self.lane_map[rf[_LANE]][1])
-                if gap - self.s_safe < (dv * dv / (2 * self.decel[f]) if dv > 0 else 0.0):
+                if not recoverable(FLOAT, self.P, gap, rf[_SPEED] - rl[_SPEED], self.decel[f]):
                     return f
         return None
 
@@ -396,6 +383,7 @@ class Replayer:
             lane_map={lid: (LANES.index(lane), off) for lid, (lane, off) in geo.lane_offsets().items()},
             lengths={v.id: float(P.types[v.type].length) for v in scn.vehicles},
             brake_dv={v.id: -(float(P.types[v.type].decel) + 1e-6) * dt for v in scn.vehicles},
+            P=P,
             decel={v.id: float(P.types[v.type].decel) for v in scn.vehicles},
             target=scn.target,
         )
@@ -501,7 +489,6 @@ class Replayer:
                 # R does not merge on it and is asked again (counted as a fallback).
                 release(set(tracks))
                 tracks, pending, k_release = {}, [], k_end + 1
-                m.monitor_aborts += 1
                 decisions.append(("fallback",))
                 path.append("fallback")
                 r = res.get(scn.target)

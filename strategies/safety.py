@@ -33,6 +33,15 @@ def check_spacing(ar: Arith, P: Params) -> Num:
     return ar.num(P.S_safe + P.plan_margin / 2)
 
 
+def recoverable(ar: Arith, P: Params, gap: Num, dv: Num, decel: Num) -> Bool:
+    """A follower closing in at dv = v_f − v_l on a leader that keeps its speed can still
+    keep S_safe braking at its comfortable ``decel``: gap − S_safe ≥ dv² / (2 decel).
+    The proofs' domain demands it of the initial state, the replay's runtime monitor
+    (Ref-12) of a planned vehicle behind traffic outside its plan, the experiment of a
+    hand-over between two plans."""
+    return ar.or_(ar.le(dv, ar.num(0)), ar.le(dv * dv, 2 * decel * (gap - ar.num(P.S_safe))))
+
+
 def lane_pairs(plan: Plan) -> list[tuple[str, str, str]]:
     """(lane, leader, follower) for every ordered pair of a lane's front-to-back order."""
     return [(lane, ids[i], ids[j]) for lane, ids in plan.order.items()

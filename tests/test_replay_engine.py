@@ -184,3 +184,25 @@ def test_exact_insertion_at_boundaries(rp: Replayer) -> None:
     ]  # fmt: skip
     res = rp.run(scenario("edges", vs, horizon=0.1, target="R"), "none")
     assert res["min_gap"]["time"] == 0.0 or res["min_gap"]["value"] > 0.0
+
+
+def test_runtime_monitor_hands_a_blind_plan_back(rp: Replayer) -> None:
+    """Ref-12: reference holds p (its cooperating vehicle's p−1) at 27 m/s; the slower
+    truck ahead of it is in no neighbourhood.  Followed blind (the plan given as an
+    override, which the monitor leaves alone) p runs into it; with the monitor the plan
+    is handed back and IDM brakes in time."""
+    from scenarios.replay import merge_state
+    from strategies.arith import FLOAT
+    from strategies.controllers import plan
+    from strategies.state import Vehicle
+
+    scn = scenario("blind", [veh("q", "inner", -26.0, 17.0), veh("pm1", "outer", -7.0, 17.0, "CAT"),
+                             veh("p", "outer", -27.0, 27.0), veh("pp1", "outer", -109.0, 24.0, "CAT"),
+                             veh("R", "ramp", -22.0, 11.0, "CAT")], horizon=40.0, target="R")
+    monitored = rp.run(scn, "reference")
+    assert monitored["path"][:2] == ["catcat.ramp_adjust", "fallback"], monitored["path"]
+    assert monitored["collisions"] == [] and monitored["verdict"] in ("safe", "no_merge"), monitored
+    state = merge_state("R", [Vehicle(v.id, v.type, v.lane, float(v.x), float(v.v)) for v in scn.vehicles],
+                        scn.world())
+    blind = rp.run(scn, "reference", plan_override=plan(state, "reference", scn.world(), FLOAT))
+    assert blind["verdict"] == "collision", blind["verdict"]

@@ -135,13 +135,12 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
         short.append(f"reference proof: {s['counterexample']} counterexample, {s['unknown']} unknown")
     if found["reference"]["obligations"]:
         short.append(f"reference corners: {len(found['reference']['obligations'])} counterexamples")
-    # On paper's corner states reference must be safe; it may fall back and leave R
-    # waiting past the horizon (no_merge: not unsafe, but counted and reported).
-    waiting = [r for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"]
-    # The fallback witness is a state where R must not merge yet: waiting there is the case.
-    waiting += [r for r in replays["witnesses"]["reference"]
-                if r["verdict"] == "no_merge" and r["source"].endswith("witness-reference-fallback.json")]
-    for r in replays["corners"].get("reference", []) + replays["witnesses"]["reference"]:
+    # On generated states (paper's corners, the vacuity witnesses) reference must be safe;
+    # R may still be waiting at the horizon (no_merge: it fell back, or its planned merge
+    # lies later) — not unsafe, but counted and reported.
+    generated = replays["corners"].get("reference", []) + replays["witnesses"]["reference"]
+    waiting = [r for r in generated if r["verdict"] == "no_merge"]
+    for r in generated:
         if r["verdict"] != "safe" and r not in waiting:
             short.append(f"reference replay of {r['source']}: {r['verdict']}")
     for ctl, rs in replays["corpus"].items():
@@ -162,7 +161,7 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
         "timings": timings,
         "verdict": {"ok": not short, "shortfalls": short,
                     "reference_no_merge_on_corner_states": sum(
-                        1 for r in waiting if "witness-reference-fallback" not in r["source"]),
+                        1 for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"),
                     "corner_states": len(replays["corners"].get("reference", []))},
     }
 

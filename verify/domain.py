@@ -8,7 +8,10 @@ from fractions import Fraction as F
 import z3
 
 from strategies.params import DEFAULT, Params
+from strategies.safety import recoverable
 from strategies.state import Neighbourhood, Vehicle
+
+from .symbolic import SymArith
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,7 @@ def symbolic_state(shape: Shape, dom: Domain, P: Params = DEFAULT) -> tuple[Neig
         return [e >= z3.RealVal(str(lo)), e <= z3.RealVal(str(hi))]
 
     S = z3.RealVal(str(P.S_safe))
+    sar = SymArith([])
 
     def L(v: Vehicle) -> z3.ArithRef:
         return z3.RealVal(str(P.types[v.vtype].length))
@@ -112,8 +116,7 @@ def symbolic_state(shape: Shape, dom: Domain, P: Params = DEFAULT) -> tuple[Neig
         # (g − S ≥ Δv² / 2b_f): a state on a collision course no controller can undo
         # — e.g. p+1 1.3 m behind p and 8 m/s faster — is not admissible.
         g, dv = lead.x - L(lead) - follow.x, follow.v - lead.v
-        b = z3.RealVal(str(P.types[follow.vtype].decel))
-        return [g >= S, z3.Or(dv <= 0, dv * dv <= 2 * b * (g - S))]
+        return [g >= S, recoverable(sar, P, g, dv, sar.num(P.types[follow.vtype].decel))]
 
     if pm1 is not None:
         cs += apart(pm1, p)
