@@ -210,11 +210,14 @@ class _Metrics:
     divergence: float = 0.0
     lane_failures: set[str] = field(default_factory=set)
     merge: tuple[float, float] | None = None
+    lane_of: dict[str, int] = field(default_factory=dict)  # logical lane index at the last step
+    moved: list[str] = field(default_factory=list)  # vehicles outside the plan that changed lanes in it
 
     def measure(self, k: int, t: float, res: dict[str, dict[int, Any]], tracks: dict[str, _Track]) -> None:
         # One pass, locals and literal keys: this loop is most of the replay's
         # per-step cost over bare SUMO stepping.
-        lane_map, brake_dv, prev_v = self.lane_map, self.brake_dv, self.prev_v
+        lane_map, brake_dv, prev_v, lane_of = self.lane_map, self.brake_dv, self.prev_v, self.lane_of
+        moved = self.moved = []
         LANE, POS, SPEED = _LANE, _POS, _SPEED  # noqa: N806
         rows: tuple[list[tuple[float, str]], ...] = ([], [], [])
         div = self.divergence
@@ -228,6 +231,9 @@ class _Metrics:
                 self._brake(vid, t, (pv - v) / self.dt)
             prev_v[vid] = v
             tr = tracks.get(vid)
+            if lane_of.get(vid, li) != li and tr is None:
+                moved.append(vid)
+            lane_of[vid] = li
             if tr is not None:
                 d = x - tr.px[k - tr.k0]
                 if d > div or -d > div:
@@ -262,6 +268,56 @@ class _Metrics:
                 if not recoverable(FLOAT, self.P, gap, rf[_SPEED] - rl[_SPEED], self.decel[f]):
                     return f
         return None
+
+    def _unsafe_pair(self, c: str, x_c: float, v_c: float, o: str, x_o: float, v_o: float) -> bool:
+        """Whether ``c`` and ``o`` side by side in one lane (front positions x, speeds v)
+        break S_safe or recoverability (``strategies.safety.recoverable``), whichever of
+        the two is behind."""
+        lead, follow = ((o, x_o, v_o), (c, x_c, v_c)) if x_o > x_c else ((c, x_c, v_c), (o, x_o, v_o))
+        gap = lead[1] - self.lengths[lead[0]] - follow[1]
+        dv = follow[2] - lead[2]
+        return gap < self.s_safe or not recoverable(FLOAT, self.P, gap, dv, self.decel[follow[0]])
+
+    def intruder(self, k: int, res: dict[str, dict[int, Any]], tracks: dict[str, _Track]) -> str | None:
+        """The monitor's second assumption: traffic outside a plan keeps its lane.  A vehicle
+        outside the plan that changed lanes into the target lane of a planned lane change
+        still to come, and that (at constant speed) would then be in the changer's way,
+        invalidates the plan: its id, else None.  Checked when it moves, not when the
+        changer gets there, so that R is asked again while it still can merge."""
+        for vid in self.moved:
+            li, v = self.lane_of[vid], res[vid][_SPEED]
+            x = next(x for x, w in self.rows[li] if w == vid)
+            for tr in tracks.values():
+                if tr.requested or tr.li_to != li or tr.li_to == tr.li_from:
+                    continue
+                i = tr.k_switch - tr.k0
+                ahead = (tr.k_switch - k) * self.dt
+                if self._unsafe_pair(tr.id, tr.px[i], tr.pv[i], vid, x + v * ahead, v):
+                    return vid
+        return None
+
+    def blocked_change(self, tr: _Track, k: int, res: dict[str, dict[int, Any]],
+                       tracks: dict[str, _Track]) -> bool:
+        """The monitor's gate on a planned lane change, asked one step before it is carried
+        out: the plan assumed the target lane holds only what it planned for, so if a
+        vehicle outside the plan is the changer's neighbour there, the change must keep
+        S_safe and be recoverable on both sides, else it is not made."""
+        x_c, v_c = tr.px[k - tr.k0], tr.pv[k - tr.k0]
+        lead: tuple[float, str] | None = None
+        follow: tuple[float, str] | None = None
+        for x, vid in self.rows[tr.li_to]:  # sorted by position (``_gaps``)
+            if vid == tr.id:
+                continue
+            if x <= x_c:
+                follow = (x, vid)
+            elif lead is None:
+                lead = (x, vid)
+        for nb in (lead, follow):
+            if nb is not None and nb[1] not in tracks:
+                v = res[nb[1]][_SPEED]  # outside the plan: assumed to keep its speed over the step
+                if self._unsafe_pair(tr.id, x_c, v_c, nb[1], nb[0] + v * self.dt, v):
+                    return True
+        return False
 
     def _brake(self, vid: str, t: float, decel: float) -> None:
         b = self.braking.get(vid)
@@ -445,6 +501,22 @@ class Replayer:
                 veh_api.setLaneChangeMode(scn.target, LC_MODE_PLAN if fallback else LC_MODE_DEFAULT)
             replan_at = t + REPLAN_PERIOD if fallback and plan_override is None else None
 
+        def abort(k: int) -> None:
+            """The plan's assumption failed (Ref-12): its vehicles go back to their own
+            driving before anything else of it is carried out; R does not merge on it
+            and is asked again (counted as a fallback)."""
+            nonlocal tracks, pending, k_release, replan_at
+            release(set(tracks))
+            tracks, pending, k_release = {}, [], k_end + 1
+            decisions.append(("fallback",))
+            path.append("fallback")
+            r = res.get(scn.target)
+            if r is not None and m.lane_map[r[_LANE]][0] == 0:
+                veh_api.setLaneChangeMode(scn.target, LC_MODE_PLAN)
+                replan_at = k * dt + REPLAN_PERIOD
+
+        # Ref-12: reference's runtime monitor (paper follows its plans blind, as printed).
+        monitor = controller == "reference" and plan_override is None
         if controller != "none":
             first = plan_override if plan_override is not None else _decide(scn, state_now(), controller, P)
             adopt(first, 0)
@@ -457,6 +529,11 @@ class Replayer:
             if k == k_release:
                 release(set(tracks))
                 tracks = {}
+            if monitor and tracks and any(
+                k >= tr.k_switch and not tr.requested and m.blocked_change(tr, k, res, tracks)
+                for tr in tracks.values()
+            ):
+                abort(k)
             for tr in tracks.values():
                 # A commanded speed persists in SUMO, so an unchanged one (constant
                 # pieces) is not sent again.
@@ -483,18 +560,8 @@ class Replayer:
             if collisions:
                 m.collide(t, collisions, geo)
             measure(k, t, res, tracks)
-            monitored = tracks and controller == "reference" and plan_override is None
-            if monitored and m.unsafe_leader(tracks, res):
-                # The plan's assumption failed: its vehicles go back to their own driving,
-                # R does not merge on it and is asked again (counted as a fallback).
-                release(set(tracks))
-                tracks, pending, k_release = {}, [], k_end + 1
-                decisions.append(("fallback",))
-                path.append("fallback")
-                r = res.get(scn.target)
-                if r is not None and m.lane_map[r[_LANE]][0] == 0:
-                    veh_api.setLaneChangeMode(scn.target, LC_MODE_PLAN)
-                    replan_at = t + REPLAN_PERIOD
+            if monitor and tracks and (m.unsafe_leader(tracks, res) or m.intruder(k, res, tracks)):
+                abort(k)
             if replan_at is not None and t + EPS_T >= replan_at:
                 r = res.get(scn.target)
                 if r is None or m.lane_map[r[_LANE]][0] != 0:

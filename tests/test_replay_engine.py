@@ -206,3 +206,29 @@ def test_runtime_monitor_hands_a_blind_plan_back(rp: Replayer) -> None:
                         scn.world())
     blind = rp.run(scn, "reference", plan_override=plan(state, "reference", scn.world(), FLOAT))
     assert blind["verdict"] == "collision", blind["verdict"]
+
+
+def test_runtime_monitor_keeps_a_planned_lane_change_out_of_unplanned_traffic(rp: Replayer) -> None:
+    """Ref-12's lane-change gate (a vacuity witness of gap.both that collided before the
+    gate): reference plans lc.direct for pm1 (p's leader), pm1 to change to the inner
+    lane at 14.7 s.  pp1, in no plan, overtakes p on the inner lane at 4.5 s and is right
+    behind that spot at 14.7 s.  Followed blind, pm1 changes in front of pp1 and they
+    collide; with the monitor the change is not made, the plan is handed back."""
+    from scenarios.replay import merge_state
+    from strategies.arith import FLOAT
+    from strategies.controllers import plan
+    from strategies.state import Vehicle
+
+    scn = scenario("intruder", [veh("qp1", "inner", -699.0, 17.0), veh("pm1", "outer", -280.8975, 19.125),
+                                veh("p", "outer", -287.3, 17.0), veh("pp1", "outer", -385.0, 25.5),
+                                veh("R", "ramp", -143.0, 11.0, "CAT")], horizon=40.0, target="R")
+    state = merge_state("R", [Vehicle(v.id, v.type, v.lane, float(v.x), float(v.v)) for v in scn.vehicles],
+                        scn.world())
+    first = plan(state, "reference", scn.world(), FLOAT)
+    assert first.path == ("lc.direct", "gap.no_leader")
+    assert {vp.id: vp.to_lane for vp in first.vehicles}["pm1"] == "inner"
+    blind = rp.run(scn, "reference", plan_override=first)
+    assert blind["verdict"] == "collision", blind["verdict"]
+    monitored = rp.run(scn, "reference")
+    assert monitored["path"][:3] == ["lc.direct", "gap.no_leader", "fallback"], monitored["path"]
+    assert monitored["collisions"] == [] and monitored["verdict"] in ("safe", "no_merge"), monitored
