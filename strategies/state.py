@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .arith import Arith, Num
+from .arith import Arith, Bool, Num
 from .params import Params
 
 
@@ -60,17 +60,27 @@ def ramp_arrival(ar: Arith, P: Params, R: Vehicle, v_target: Num) -> tuple[Num, 
     return t_n, t_n + t_accel, x_merge
 
 
+def arrival_offset(ar: Arith, P: Params, R: Vehicle, veh: Vehicle) -> Num:
+    """§3.2.1: t_r − t_m, R's arrival at its preset merging point minus the time ``veh``
+    reaches that point at its original speed."""
+    _, t_r, x_m = ramp_arrival(ar, P, R, veh.v)
+    return t_r - ar.div(x_m - veh.x, veh.v, "§3.2.1")
+
+
 def candidates(ar: Arith, P: Params, state: MergeState) -> list[Vehicle]:
-    """Outer-lane vehicles ordered by §3.2.1: smallest |t_r − t_m| first, where t_m is
-    when the vehicle, at its original speed, reaches R's preset merging point."""
-    scored = []
-    for veh in state.outer:
-        _, t_r, x_m = ramp_arrival(ar, P, state.R, veh.v)
-        t_m = ar.div(x_m - veh.x, veh.v, "§3.2.1")
-        d = t_r - t_m
-        scored.append((abs(float(d)), -float(veh.x), veh.id, veh))
+    """Outer-lane vehicles ordered by §3.2.1: smallest |t_r − t_m| first (ties: the
+    vehicle further ahead, then the id)."""
+    scored = [(abs(float(arrival_offset(ar, P, state.R, veh))), -float(veh.x), veh.id, veh)
+              for veh in state.outer]
     scored.sort(key=lambda s: s[:3])
     return [s[3] for s in scored]
+
+
+def first_candidate(ar: Arith, P: Params, R: Vehicle, p: Vehicle, others: list[Vehicle]) -> Bool:
+    """§3.2.1 puts p strictly before every vehicle of ``others`` (``candidates``' order,
+    as a condition: the search for states that ``plan`` really hands to p)."""
+    d = arrival_offset(ar, P, R, p)
+    return ar.and_(*[ar.lt(d * d, e * e) for e in (arrival_offset(ar, P, R, w) for w in others)])
 
 
 def neighbourhood(state: MergeState, p: Vehicle) -> Neighbourhood:

@@ -264,3 +264,39 @@ def test_corners_are_deterministic_for_a_seed() -> None:
     a = once(3)
     assert a == once(3)
     assert json.loads(a)["obligations"], "paper has counterexamples on this shape"
+
+
+def test_a_shapes_corners_do_not_depend_on_what_the_worker_did_before() -> None:
+    """Pool workers are handed shapes in whatever order they come free; each job starts
+    in a fresh z3 context (``engine.fresh_context``), so a shape's counterexamples are
+    the same whether or not its worker searched another shape first."""
+    from verify.corners import corners_shape
+
+    def job(i: int) -> tuple:
+        return ("paper", shapes()[i], Domain(), DEFAULT, 2, 0, 10_000)
+
+    def key(found: list[dict]) -> list:
+        return [(f["obligation"], f["path"], sorted(f["values"].items())) for f in found]
+
+    first = key(corners_shape(job(34)))  # without fresh contexts: differs after shape 33
+    corners_shape(job(33))
+    assert key(corners_shape(job(34))) == first
+    assert first
+
+
+def test_corners_prefer_states_that_plan_hands_to_p() -> None:
+    """A counterexample marked ``selected`` is one where §3.2.1 picks the shape's p, so
+    that ``plan`` itself — what a SUMO replay runs — takes the counterexample's path."""
+    from strategies.controllers import plan
+    from strategies.state import MergeState
+    from verify.corners import corners_shape
+
+    found = corners_shape(("paper", shapes()[1], Domain(), DEFAULT, 2, 0, 10_000))
+    chosen = [f for f in found if f["selected"] and f["obligation"] != "defined"]
+    assert chosen
+    ar = ExactArith()
+    for f in chosen:
+        nb = exact_neighbourhood(f["shape"], f["values"], ar)
+        outer = tuple(v for v in (nb.pm1, nb.p, nb.pp1) if v is not None)
+        inner = tuple(v for v in (nb.q, nb.qp1) if v is not None)
+        assert plan(MergeState(nb.R, outer, inner), "paper", DEFAULT, ar).path == f["path"], f

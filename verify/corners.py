@@ -19,15 +19,17 @@ import z3
 from scenarios.atomic import write_atomic
 from scenarios.scenario import dumps, validate
 from strategies.params import DEFAULT, Params
+from strategies.state import first_candidate
 
 from . import recheck
 from .counterexample import scenario
 from .domain import Domain, Shape, shapes, symbolic_state
-from .engine import candidates, defined, explore_shape, in_domain, state_names
+from .engine import candidates, defined, explore_shape, fresh_context, in_domain, state_names
 from .obligations import checks
 from .symbolic import SymArith
 
 SPAN = Fraction(5, 100)
+SELECT_MS = 1_000  # budget of a query that also asks for §3.2.1 to pick p
 
 
 def _ranges(shape: Shape, dom: Domain) -> dict[str, Fraction]:
@@ -50,11 +52,15 @@ def _block(values: dict[str, Fraction], width: dict[str, Fraction]) -> z3.BoolRe
 def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list[dict]:
     """Counterexamples of one shape: dicts with obligation, path, detail, values, margin, note."""
     controller, shape, dom, P, max_per, seed, timeout_ms = job
+    fresh_context()
     solver, paths = explore_shape(controller, shape, dom, P, timeout_ms)
     nb, _ = symbolic_state(shape, dom, P)
     solver.seed = seed
     names = state_names(shape)
     width = _ranges(shape, dom)
+    sel = SymArith([], tag="sel.")
+    others = [v for v in (nb.pm1, nb.pp1) if v is not None]
+    select = sel.axioms + [first_candidate(sel, P, nb.R, nb.p, others)]
     found: list[dict] = []
     per: dict[tuple[str, tuple[str, ...]], int] = {}
     blocked: dict[tuple[str, tuple[str, ...]], list[z3.BoolRef]] = {}  # shared by the key's paths
@@ -77,11 +83,17 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
         for obligation, detail, alts in queries:
             key = (obligation, plan.path)
             blocks = blocked.setdefault(key, [])
-            for viol in alts:
+            # First states that §3.2.1 hands to p (a replay then takes this path), then,
+            # only if there are none, any state of the domain.
+            for viol, pick in [(v, s) for s in (select, []) for v in alts]:
+                if not pick and per.get(key, 0) > 0:
+                    break
                 misses = 0
                 while per.get(key, 0) < max_per and misses < 2:
                     hyp = pr.axioms + pr.guards + ([] if obligation == "defined" else defined(pr))
-                    r, m = solver.check(hyp + sar.axioms + viol + blocks)
+                    # The selection adds nonlinear terms: a short try, the plain query stays.
+                    r, m = solver.check(hyp + sar.axioms + viol + pick + blocks,
+                                        ms=SELECT_MS if pick else None)
                     if r != "sat" or m is None:
                         break
                     hit = None
@@ -91,7 +103,7 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
                             continue
                         v = recheck.violation(controller, shape, values, dom, P, plan.path, obligation,
                                               detail)
-                        if v.confirmed:
+                        if v.confirmed and (not pick or recheck.selected(shape, values, P)):
                             hit = (values, v)
                             break
                     state = hit[0] if hit else model_state(m, names)
@@ -101,9 +113,10 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
                         misses += 1
                         continue
                     per[key] = per.get(key, 0) + 1
+                    chosen = bool(pick) or recheck.selected(shape, hit[0], P)
                     found.append({"obligation": obligation, "path": plan.path, "detail": detail,
                                   "shape": shape, "values": hit[0], "margin": hit[1].margin,
-                                  "note": hit[1].note})
+                                  "note": hit[1].note, "selected": chosen})
     return found
 
 
@@ -126,7 +139,7 @@ def corners(controller: str, max_per: int = 3, seed: int = 0, dom: Domain | None
             if progress:
                 progress(i + 1, len(jobs))
     # Keep at most max_per per (obligation, path) over all shapes, smallest states first.
-    out.sort(key=lambda f: (f["path"], f["obligation"], len(f["values"]), f["shape"].key,
+    out.sort(key=lambda f: (f["path"], f["obligation"], not f["selected"], len(f["values"]), f["shape"].key,
                             sorted(f["values"].items())))
     kept, count = [], {}
     for f in out:
@@ -141,8 +154,9 @@ def corners(controller: str, max_per: int = 3, seed: int = 0, dom: Domain | None
 def to_scenario(controller: str, f: dict) -> dict:
     margin = "n/a" if f["margin"] is None else f"{f['margin']:.4f} m"
     name = f"{controller}-{f['obligation']}-{'-'.join(f['path'])}-{f['index']:02d}".replace(".", "_")
+    chosen = "§3.2.1 picks p" if f["selected"] else "§3.2.1 picks another p (plan() takes another path)"
     desc = (f"counterexample to {f['obligation']} on path {list(f['path'])} ({f['detail']}); "
-            f"violation margin {margin}; {f['note']}; shape {f['shape'].key}")
+            f"violation margin {margin}; {f['note']}; {chosen}; shape {f['shape'].key}")
     return scenario(name, desc, f["shape"], f["values"])
 
 
@@ -151,7 +165,8 @@ def report(controller: str, found: list[dict], seconds: float, dom: Domain, P: P
     for f in found:
         entries.append({"id": f["obligation"], "path": list(f["path"]), "status": "counterexample",
                         "seconds": 0.0, "counterexample": to_scenario(controller, f), "detail": f["detail"],
-                        "margin": None if f["margin"] is None else round(f["margin"], 6)})
+                        "margin": None if f["margin"] is None else round(f["margin"], 6),
+                        "p_selected": f["selected"]})
     return {"format": "mergeproof.proof/1", "controller": controller, "z3": z3.get_version_string(),
             "domain": dom.describe(P), "obligations": entries,
             "summary": {"proved": 0, "counterexample": len(entries), "unknown": 0,

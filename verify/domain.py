@@ -57,8 +57,9 @@ class Domain:
         d["vehicles"] = "R; p with p-1, p+1 (outer) and q, q+1 (inner) each present or absent; every type"
         d["heavy_flow"] = f"p-1 to p+1 within {float(P.heavy_span)} m (Params.heavy_span)"
         d["time"] = f"continuous, t in [0, t_merge + {float(self.post_merge)} s]"
-        d["unplanned_traffic"] = ("vehicles a plan leaves out keep their speed (the replay's runtime "
-                                  "monitor hands the plan back when that fails: DEVIATIONS Ref-12)")
+        d["unplanned_traffic"] = ("vehicles a plan leaves out keep their lane and speed (the replay's "
+                                  "runtime monitor hands the plan back, before a planned lane change if "
+                                  "need be, when that fails: DEVIATIONS Ref-12)")
         return d
 
 

@@ -56,6 +56,7 @@ class Solver:
     seed: int = 0
     short_ms: int = 1_000  # slices: a cheap try before the next, larger query
     cache: dict = field(default_factory=dict)
+    consts: Consts = field(default_factory=lambda: Consts())
 
     def check(self, fs: list[z3.BoolRef], short: bool = False, ms: int | None = None
               ) -> tuple[str, z3.ModelRef | None]:
@@ -91,8 +92,7 @@ class Solver:
     def oracle(self, cond: z3.BoolRef, axioms: list[z3.BoolRef], guards: list[z3.BoolRef]) -> str:
         """Branch feasibility: a slice first (cheap, and its unsat is final), then the
         full path condition with a short timeout; unknown keeps the branch."""
-        memo: dict[int, frozenset[str]] = {}
-        r, _ = self.check(axioms_for(axioms, [cond], memo) + [cond], short=True)
+        r, _ = self.check(axioms_for(axioms, [cond], self.consts) + [cond], short=True)
         if r == "unsat":
             return r
         return self.check(axioms + guards + [cond], short=True)[0]
@@ -134,30 +134,38 @@ def state_names(shape: Shape) -> list[str]:
     return [f"{n}.{c}" for n in names for c in ("x", "v")]
 
 
-def _consts(e: z3.ExprRef, memo: dict[int, frozenset[str]]) -> frozenset[str]:
-    k = e.get_id()
-    if k in memo:
-        return memo[k]
-    if z3.is_const(e) and e.decl().kind() == z3.Z3_OP_UNINTERPRETED:
-        r = frozenset([e.decl().name()])
-    else:
-        r = frozenset().union(*[_consts(c, memo) for c in e.children()]) if e.num_args() else frozenset()
-    memo[k] = r
-    return r
+class Consts:
+    """The uninterpreted constants of terms, memoised by term id for a whole shape: z3
+    hash-conses terms, so every path and obligation of a shape meets the same subterms
+    again.  The memo keeps its terms alive, so that no id is recycled under it."""
+
+    def __init__(self) -> None:
+        self.ids: dict[int, frozenset[str]] = {}
+        self.keep: list[z3.ExprRef] = []
+
+    def of(self, e: z3.ExprRef) -> frozenset[str]:
+        k = e.get_id()
+        r = self.ids.get(k)
+        if r is not None:
+            return r
+        if z3.is_const(e) and e.decl().kind() == z3.Z3_OP_UNINTERPRETED:
+            r = frozenset([e.decl().name()])
+        else:
+            r = frozenset().union(*[self.of(c) for c in e.children()]) if e.num_args() else frozenset()
+        self.ids[k] = r
+        self.keep.append(e)
+        return r
 
 
-def axioms_for(axioms: list[z3.BoolRef], fs: list[z3.BoolRef], memo: dict[int, frozenset[str]]
-               ) -> list[z3.BoolRef]:
-    """The defining axioms of the fresh variables ``fs`` mention, transitively."""
-    defs: dict[str, list[z3.BoolRef]] = {}
-    for ax in axioms:
-        for n in _consts(ax, memo):
-            if "!" in n:
-                defs.setdefault(n, []).append(ax)
+def axioms_for(axioms: list[z3.BoolRef], fs: list[z3.BoolRef], consts: Consts,
+               defs: dict[str, list[z3.BoolRef]] | None = None) -> list[z3.BoolRef]:
+    """The defining axioms of the fresh variables ``fs`` mention, transitively
+    (``defs``: ``definitions(axioms)``, if the caller keeps it)."""
+    defs = definitions(axioms, consts) if defs is None else defs
     seen: set[str] = set()
     # Sorted: set order follows Python's per-process string hashing, and the order of a
     # query's hypotheses steers z3 — sorting keeps runs byte-identical.
-    todo = [n for f in fs for n in sorted(_consts(f, memo)) if "!" in n]
+    todo = [n for f in fs for n in sorted(consts.of(f)) if "!" in n]
     out: list[z3.BoolRef] = []
     taken: set[int] = set()
     while todo:
@@ -169,8 +177,18 @@ def axioms_for(axioms: list[z3.BoolRef], fs: list[z3.BoolRef], memo: dict[int, f
             if ax.get_id() not in taken:
                 taken.add(ax.get_id())
                 out.append(ax)
-                todo += [m for m in sorted(_consts(ax, memo)) if "!" in m and m not in seen]
+                todo += [m for m in sorted(consts.of(ax)) if "!" in m and m not in seen]
     return out
+
+
+def definitions(axioms: list[z3.BoolRef], consts: Consts) -> dict[str, list[z3.BoolRef]]:
+    """Fresh variable name -> the axioms that mention it."""
+    defs: dict[str, list[z3.BoolRef]] = {}
+    for ax in axioms:
+        for n in consts.of(ax):
+            if "!" in n:
+                defs.setdefault(n, []).append(ax)
+    return defs
 
 
 class Slicer:
@@ -178,12 +196,13 @@ class Slicer:
     mentions (transitively) and, optionally, guards by label.  Dropping hypotheses only
     weakens the query, so an ``unsat`` on a slice is an ``unsat`` on the whole."""
 
-    def __init__(self, pr: PathResult) -> None:
-        self.memo: dict[int, frozenset[str]] = {}
+    def __init__(self, pr: PathResult, consts: Consts) -> None:
+        self.consts = consts
         self.pr = pr
+        self.defs = definitions(pr.axioms, consts)
 
     def axioms_for(self, fs: list[z3.BoolRef]) -> list[z3.BoolRef]:
-        return axioms_for(self.pr.axioms, fs, self.memo)
+        return axioms_for(self.pr.axioms, fs, self.consts, self.defs)
 
     def guards(self, labels: set[str]) -> list[z3.BoolRef]:
         return [g for g, lab in zip(self.pr.guards, self.pr.labels, strict=True) if lab in labels]
@@ -227,7 +246,8 @@ def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], h
     taken from the whole path condition."""
     core = extra_axioms + viol
     g = sl.guards(hint)
-    slices = [[], g, sl.case_guards() + g] if g else [[], sl.case_guards()]
+    # With reference's own check of the fact at hand, the bare slice only adds a sat.
+    slices = [g, sl.case_guards() + g] if g else [[], sl.case_guards()]
     queries = [sl.axioms_for(core + gs) + gs + core for gs in slices]
     r, m = "unknown", None
     for ms in rounds:
@@ -338,6 +358,14 @@ def closed_form(solver: Solver, pr: PathResult, sl: Slicer, plan: Plan, lane: st
     return "unsat", None
 
 
+def fresh_context() -> None:
+    """Start a job in a new default z3 context.  z3's answers (models, and which query
+    within a resource limit succeeds) depend on the terms it has seen before — their ids
+    order its variables — so without this a worker's result for a shape would depend on
+    which shapes that worker happened to be handed first."""
+    z3.z3._main_ctx = None  # z3.main_ctx() makes a new one on first use
+
+
 def explore_shape(controller: str, shape: Shape, dom: Domain, P: Params, timeout_ms: int = 10_000
                   ) -> tuple[Solver, list[PathResult]]:
     """Every path of the controller's decision for one neighbourhood shape.
@@ -374,7 +402,7 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
         if pr.error is not None:
             yield Finding("defined", (), shape, f"exception: {pr.error!r}", "unknown", 0.0)
             continue
-        sl = Slicer(pr)
+        sl = Slicer(pr, solver.consts)
         if only is None or "defined" in only:
             for sc in pr.side:
                 key = (str(sc.cond), sc.eq, tuple(g.get_id() for g in sc.pc))

@@ -17,7 +17,17 @@ from strategies.params import DEFAULT, Params
 from . import recheck
 from .counterexample import scenario, size
 from .domain import Domain, Shape, shapes
-from .engine import Finding, Solver, candidates, defined, discharge, explore_shape, in_domain, state_names
+from .engine import (
+    Finding,
+    Solver,
+    candidates,
+    defined,
+    discharge,
+    explore_shape,
+    fresh_context,
+    in_domain,
+    state_names,
+)
 from .symbolic import PathResult
 
 CASE_IDS = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader", "gap.lead_accel",
@@ -38,6 +48,7 @@ class ShapeResult:
 
 def prove_shape(job: tuple[str, Shape, Domain, Params, frozenset[str] | None, int]) -> ShapeResult:
     controller, shape, dom, P, only, timeout_ms = job
+    fresh_context()
     t0 = time.perf_counter()
     solver, paths = explore_shape(controller, shape, dom, P, timeout_ms)
     findings = list(discharge(controller, shape, dom, P, set(only) if only else None, timeout_ms,

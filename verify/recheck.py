@@ -19,7 +19,7 @@ from strategies.kinematics import min_gap
 from strategies.params import Params
 from strategies.plan import Plan
 from strategies.safety import conditions
-from strategies.state import Neighbourhood, Vehicle
+from strategies.state import MergeState, Neighbourhood, Vehicle, candidates
 
 from .domain import Domain, Shape
 from .obligations import Check, checks, everyone, gap, physical
@@ -108,5 +108,18 @@ def takes_path(controller: str, shape: Shape, values: dict[str, Fraction], P: Pa
     ar = ExactArith()
     try:
         return decide_or_fallback(ar, P, neighbourhood(shape, values, ar), controller).path == path
+    except (Undecided, Undefined):
+        return False
+
+
+def selected(shape: Shape, values: dict[str, Fraction], P: Params) -> bool:
+    """Does §3.2.1 hand this state to the shape's p, exactly?  Only then do ``plan`` and a
+    replay in SUMO take the path the decision for p takes."""
+    ar = ExactArith()
+    nb = neighbourhood(shape, values, ar)
+    state = MergeState(R=nb.R, outer=tuple(v for v in (nb.pm1, nb.p, nb.pp1) if v is not None),
+                       inner=tuple(v for v in (nb.q, nb.qp1) if v is not None))
+    try:
+        return candidates(ar, P, state)[0].id == "p"
     except (Undecided, Undefined):
         return False

@@ -92,8 +92,14 @@ def why_safe(entry: dict, replay: dict) -> str:
     """Why a confirmed counterexample of ``paper`` can replay ``safe`` in SUMO."""
     ob, path = entry["id"], list(entry["path"])
     if replay["path"] != path:
-        return ("SUMO's run took another path: `paper` picks p by §3.2.1 over the whole state, "
-                "while the counterexample is about the decision for the shape's p")
+        if not entry.get("p_selected", True):
+            return ("§3.2.1 hands this state to another p, so SUMO's run takes that p's path: for "
+                    "this obligation and path no violating state was found where it picks the shape's p")
+        if ob == "defined":
+            return ("`defined` fails where a printed formula has no solution (e.g. an empty interval); "
+                    "the exact run stops there, the float run in SUMO goes on into another case")
+        return ("SUMO's run took another path: the state SUMO reports back is the file's up to "
+                "rounding, and the decision flips at a guard's boundary")
     if ob in ("actuation", "speed", "defined", "lane.end"):
         return (f"`{ob}` is a limit, not a contact: SUMO executes the commanded motion exactly "
                 "(speed mode 32), so the broken limit shows in the proof, not as a collision")
