@@ -7,6 +7,7 @@ from fractions import Fraction as F
 
 import z3
 
+from strategies.arith import Arith, Bool, Num
 from strategies.params import DEFAULT, Params
 from strategies.safety import recoverable
 from strategies.state import Neighbourhood, Vehicle
@@ -90,43 +91,44 @@ def shapes() -> list[Shape]:
 
 def symbolic_state(shape: Shape, dom: Domain, P: Params = DEFAULT) -> tuple[Neighbourhood, list[z3.BoolRef]]:
     """z3 variables for the shape's vehicles and the domain constraints on them."""
-    def veh(name: str, vtype: str, lane: str) -> Vehicle:
-        return Vehicle(name, vtype, lane, z3.Real(f"{name}.x"), z3.Real(f"{name}.v"))
+    def veh(name: str, vtype: str | None, lane: str) -> Vehicle | None:
+        return Vehicle(name, vtype, lane, z3.Real(f"{name}.x"), z3.Real(f"{name}.v")) if vtype else None
 
-    def rng(e: z3.ArithRef, lo: F, hi: F) -> list[z3.BoolRef]:
-        return [e >= z3.RealVal(str(lo)), e <= z3.RealVal(str(hi))]
+    nb = Neighbourhood(veh("R", shape.R, "ramp"), veh("p", shape.p, "outer"),  # type: ignore[arg-type]
+                       veh("pm1", shape.pm1, "outer"), veh("pp1", shape.pp1, "outer"),
+                       veh("q", "CAV" if shape.q else None, "inner"),
+                       veh("qp1", "CAV" if shape.qp1 else None, "inner"))
+    return nb, conditions(SymArith([]), nb, dom, P)
 
-    S = z3.RealVal(str(P.S_safe))
-    sar = SymArith([])
 
-    def L(v: Vehicle) -> z3.ArithRef:
-        return z3.RealVal(str(P.types[v.vtype].length))
+def conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -> list[Bool]:
+    """The domain as conditions on a neighbourhood: z3 constraints over ``SymArith``,
+    plain truth values over ``ExactArith`` (the one definition both use)."""
+    S = ar.num(P.S_safe)
 
-    R = veh("R", shape.R, "ramp")
-    p = veh("p", shape.p, "outer")
-    pm1 = veh("pm1", shape.pm1, "outer") if shape.pm1 else None
-    pp1 = veh("pp1", shape.pp1, "outer") if shape.pp1 else None
-    q = veh("q", "CAV", "inner") if shape.q else None
-    qp1 = veh("qp1", "CAV", "inner") if shape.qp1 else None
+    def rng(e: Num, lo: F, hi: F) -> list[Bool]:
+        return [ar.ge(e, ar.num(lo)), ar.le(e, ar.num(hi))]
+
+    def apart(lead: Vehicle, follow: Vehicle) -> list[Bool]:
+        # S_safe, and a follower closing in can still keep it by braking comfortably
+        # (g − S ≥ Δv² / 2b_f): a state on a collision course no controller can undo
+        # — e.g. p+1 1.3 m behind p and 8 m/s faster — is not admissible.
+        g, dv = lead.x - ar.num(P.types[lead.vtype].length) - follow.x, follow.v - lead.v
+        return [ar.ge(g, S), recoverable(ar, P, g, dv, ar.num(P.types[follow.vtype].decel))]
+
+    R, p, pm1, pp1, q, qp1 = nb.R, nb.p, nb.pm1, nb.pp1, nb.q, nb.qp1
     cs = rng(R.x, *dom.R_x) + rng(R.v, *dom.R_v)
     for v in (p, pm1, pp1, q, qp1):
         if v is not None:
             cs += rng(v.x, *dom.main_x) + rng(v.v, *dom.main_v)
-    def apart(lead: Vehicle, follow: Vehicle) -> list[z3.BoolRef]:
-        # S_safe, and a follower closing in can still keep it by braking comfortably
-        # (g − S ≥ Δv² / 2b_f): a state on a collision course no controller can undo
-        # — e.g. p+1 1.3 m behind p and 8 m/s faster — is not admissible.
-        g, dv = lead.x - L(lead) - follow.x, follow.v - lead.v
-        return [g >= S, recoverable(sar, P, g, dv, sar.num(P.types[follow.vtype].decel))]
-
     if pm1 is not None:
         cs += apart(pm1, p)
     if pp1 is not None:
         cs += apart(p, pp1)
     if q is not None:
-        cs.append(q.x >= p.x)  # q: the nearest inner vehicle at or ahead of p (Fig. 2)
+        cs.append(ar.ge(q.x, p.x))  # q: the nearest inner vehicle at or ahead of p (Fig. 2)
     if qp1 is not None:
-        cs.append(qp1.x < p.x)
+        cs.append(ar.lt(qp1.x, p.x))
     if q is not None and qp1 is not None:
         cs += apart(q, qp1)
-    return Neighbourhood(R, p, pm1, pp1, q, qp1), cs
+    return cs

@@ -14,6 +14,7 @@ from fractions import Fraction
 
 import z3
 
+from strategies.arith import ExactArith
 from strategies.controllers import PLAN_CHECK, decide_or_fallback, fallback
 from strategies.kinematics import Piece, common, gap_ge
 from strategies.params import DEFAULT, Params
@@ -23,6 +24,7 @@ from strategies.safety import occupancy as safety_occupancy
 
 from . import recheck
 from .domain import Domain, Shape, symbolic_state
+from .domain import conditions as domain_conditions
 from .obligations import Check, checks, everyone
 from .symbolic import PathResult, SymArith, explore
 
@@ -452,8 +454,8 @@ def _finish(controller: str, shape: Shape, dom: Domain, P: Params, path: tuple[s
 
 
 def in_domain(shape: Shape, dom: Domain, P: Params, values: dict[str, Fraction]) -> bool:
-    """A perturbed candidate must still satisfy the domain exactly."""
-    _, cs = symbolic_state(shape, dom, P)
-    sub = [(z3.Real(n), z3.RealVal(f"{v.numerator}/{v.denominator}")) for n, v in values.items()]
-    return all(z3.is_true(z3.simplify(z3.substitute(c, *sub))) for c in cs)
+    """A perturbed candidate must still satisfy the domain exactly (the domain's own
+    conditions, evaluated over exact rationals)."""
+    ar = ExactArith()
+    return all(domain_conditions(ar, recheck.neighbourhood(shape, values, ar), dom, P))
 
