@@ -56,20 +56,34 @@ def reference(idx: list[int], workers: int) -> None:
 
 
 def paper(idx: list[int]) -> None:
+    """Per (obligation, path): the time from the start of a shape (its exploration
+    included) to that shape's first confirmed counterexample, the quickest shape
+    counted — what a user waits who searches the shape that shows the defect — and,
+    beside it, the time from the start of the whole run (shapes in order)."""
     from verify.domain import shapes
-    from verify.engine import discharge
+    from verify.engine import discharge, fresh_context
 
     all_shapes = shapes()
-    first: dict[tuple[str, tuple[str, ...]], tuple[float, int]] = {}
+    first: dict[tuple[str, tuple[str, ...]], tuple[float, int, float]] = {}
     t0 = time.perf_counter()
     for i in idx:
+        fresh_context()
+        ts = time.perf_counter()
+        seen: set[tuple[str, tuple[str, ...]]] = set()
         for f in discharge("paper", all_shapes[i]):
             key = (f.obligation, f.path)
-            if f.status == "counterexample" and key not in first:
-                first[key] = (time.perf_counter() - t0, i)
+            if f.status != "counterexample" or key in seen:
+                continue
+            seen.add(key)
+            now = time.perf_counter()
+            if key not in first or now - ts < first[key][0]:
+                first[key] = (now - ts, i, first[key][2] if key in first else now - t0)
     print(f"paper: time to the first counterexample of each (obligation, path), {len(idx)} shapes")
-    for (ob, path), (t, i) in sorted(first.items(), key=lambda kv: kv[1][0]):
-        print(f"  {t:8.2f} s  shape {i:>2}  {ob:<16} {' > '.join(path)}")
+    print(f"  {'in its shape':>12} {'shape':>5} {'from start':>10}")
+    for (ob, path), (t, i, tc) in sorted(first.items(), key=lambda kv: -kv[1][0]):
+        print(f"  {t:10.2f} s {i:>5} {tc:8.2f} s  {ob:<16} {' > '.join(path)}")
+    worst = max((v[0] for v in first.values()), default=0.0)
+    print(f"  {len(first)} defects; slowest first counterexample {worst:.2f} s in its shape (target <= 1 s)")
     print(f"  total wall {time.perf_counter() - t0:.1f} s")
 
 
