@@ -89,7 +89,9 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
     """Witnesses are states, however found: seeded random states of the domain box,
     run through the controller over floats, then — for a path with a missing case —
     confirmed like any other witness (exactly inside the domain, exact run takes the
-    path).  z3 is asked only for what sampling misses."""
+    path).  A state where ``plan`` itself — what a SUMO replay runs — takes the path is
+    preferred; another one is kept only if sampling finds none.  z3 is asked only for
+    what sampling misses."""
     import random
 
     from strategies.arith import FLOAT, Undefined
@@ -102,9 +104,10 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
     for nm in names:
         if not nm.startswith("R."):
             box[nm] = dom.main_x if nm.endswith(".x") else dom.main_v
+    spare: dict[str, dict[str, Fraction]] = {}
     for _ in range(n):
         if not missing - set(res.witnesses):
-            return
+            break
         draw = {nm: rng.uniform(float(lo), float(hi)) for nm, (lo, hi) in box.items() if nm in names}
         # Neighbours placed around p (the domain wants p-1 and q ahead, p+1 and q+1 behind).
         for nm, sign in (("pm1.x", 1), ("q.x", 1), ("pp1.x", -1), ("qp1.x", -1)):
@@ -119,8 +122,12 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
             continue
         if any(c in missing and c not in res.witnesses for c in path) and recheck.takes_path(
                 controller, shape, values, P, path):
+            into = res.witnesses if recheck.plan_takes(controller, shape, values, P, path) else spare
             for c in path:
-                res.witnesses.setdefault(c, values)
+                into.setdefault(c, values)
+    for c, values in spare.items():
+        if c in missing:
+            res.witnesses.setdefault(c, values)
 
 
 def _witnesses(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeResult, solver: Solver,

@@ -14,7 +14,7 @@ from fractions import Fraction
 
 from strategies.arith import ExactArith, Undecided, Undefined
 from strategies.cases import Ctx, Infeasible, plan_for
-from strategies.controllers import decide_or_fallback
+from strategies.controllers import decide_or_fallback, plan
 from strategies.kinematics import min_gap
 from strategies.params import Params
 from strategies.plan import Plan
@@ -112,14 +112,26 @@ def takes_path(controller: str, shape: Shape, values: dict[str, Fraction], P: Pa
         return False
 
 
+def _state(nb: Neighbourhood) -> MergeState:
+    return MergeState(R=nb.R, outer=tuple(v for v in (nb.pm1, nb.p, nb.pp1) if v is not None),
+                      inner=tuple(v for v in (nb.q, nb.qp1) if v is not None))
+
+
 def selected(shape: Shape, values: dict[str, Fraction], P: Params) -> bool:
     """Does §3.2.1 hand this state to the shape's p, exactly?  Only then do ``plan`` and a
     replay in SUMO take the path the decision for p takes."""
     ar = ExactArith()
-    nb = neighbourhood(shape, values, ar)
-    state = MergeState(R=nb.R, outer=tuple(v for v in (nb.pm1, nb.p, nb.pp1) if v is not None),
-                       inner=tuple(v for v in (nb.q, nb.qp1) if v is not None))
     try:
-        return candidates(ar, P, state)[0].id == "p"
+        return candidates(ar, P, _state(neighbourhood(shape, values, ar)))[0].id == "p"
+    except (Undecided, Undefined):
+        return False
+
+
+def plan_takes(controller: str, shape: Shape, values: dict[str, Fraction], P: Params,
+               path: tuple[str, ...]) -> bool:
+    """Does ``plan`` — the whole decision, as a replay runs it — take ``path`` here, exactly?"""
+    ar = ExactArith()
+    try:
+        return plan(_state(neighbourhood(shape, values, ar)), controller, P, ar).path == path
     except (Undecided, Undefined):
         return False
