@@ -134,7 +134,7 @@ class _Track:
     pv: list[float] = field(default_factory=list)
     li_from: int = 0
     li_to: int = 0
-    k_switch: int = 1 << 62  # first step index on ``to_lane`` (never: no lane change)
+    k_switch: int = 1 << 62  # first step index on ``to_lane`` (never: no lane change; NEVER)
 
     def sample(self, k0: int, k_end: int, dt: float) -> None:
         """Planned position and commanded speed (>= 0: a negative speed would hand
@@ -468,6 +468,7 @@ class Replayer:
 
         pending: list[_Track] = []  # lane changes requested, not yet confirmed
         k_release = k_end + 1  # the step at which the plan hands its vehicles back
+        gate_at = NEVER  # the first step at which a planned lane change is still to be gated
 
         def release(ids: set[str]) -> None:
             for vid in ids:
@@ -477,7 +478,7 @@ class Replayer:
                     veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
 
         def adopt(plan: Plan, k: int) -> None:
-            nonlocal tracks, replan_at, pending, k_release
+            nonlocal tracks, replan_at, pending, k_release, gate_at
             # Consecutive identical decisions (repeated fallbacks) are named once.
             if not decisions or decisions[-1] != plan.path:
                 decisions.append(plan.path)
@@ -489,6 +490,7 @@ class Replayer:
                 veh_api.setSpeedMode(vid, SPEED_MODE_PLAN)
                 veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
             tracks = new
+            gate_at = _next_gate(new)
             pending = []
             # The plan holds its vehicles until t_merge + plan_hold (what the proofs cover).
             k_release = k_end + 1
@@ -505,9 +507,9 @@ class Replayer:
             """The plan's assumption failed (Ref-12): its vehicles go back to their own
             driving before anything else of it is carried out; R does not merge on it
             and is asked again (counted as a fallback)."""
-            nonlocal tracks, pending, k_release, replan_at
+            nonlocal tracks, pending, k_release, replan_at, gate_at
             release(set(tracks))
-            tracks, pending, k_release = {}, [], k_end + 1
+            tracks, pending, k_release, gate_at = {}, [], k_end + 1, NEVER
             decisions.append(("fallback",))
             path.append("fallback")
             r = res.get(scn.target)
@@ -529,7 +531,7 @@ class Replayer:
             if k == k_release:
                 release(set(tracks))
                 tracks = {}
-            if monitor and tracks and any(
+            if monitor and tracks and k >= gate_at and any(
                 k >= tr.k_switch and not tr.requested and m.blocked_change(tr, k, res, tracks)
                 for tr in tracks.values()
             ):
@@ -549,6 +551,7 @@ class Replayer:
                     veh_api.changeLane(tr.id, int(lane_id.rpartition("_")[2]), 0.0)
                     tr.requested = True
                     pending.append(tr)
+                    gate_at = _next_gate(tracks)
             step()
             res = get_all()
             if pending:
@@ -570,6 +573,14 @@ class Replayer:
                     adopt(_decide(scn, state_now(), controller, P), k)
         m.finish()
         return _result(scn, controller, path, m)
+
+
+NEVER = 1 << 62
+
+
+def _next_gate(tracks: dict[str, _Track]) -> int:
+    """The first step at which one of ``tracks`` still has a lane change to request."""
+    return min((tr.k_switch for tr in tracks.values() if not tr.requested), default=NEVER)
 
 
 def _complete_lane_change(veh_api: Any, geo: Geometry, m: _Metrics, tr: _Track, r: dict[int, Any]) -> None:
