@@ -259,13 +259,11 @@ class _Metrics:
         (gap − S_safe < (v_f − v_l)² / 2 b_f), the assumption has failed: the id of that
         planned follower, else None."""
         for row in self.rows:
-            for (_, f), (_, lead) in zip(row, row[1:], strict=False):
+            for (xf, f), (xl, lead) in zip(row, row[1:], strict=False):
                 if f not in tracks or lead in tracks:
                     continue
-                rf, rl = res[f], res[lead]
-                gap = (rl[_POS] + self.lane_map[rl[_LANE]][1] - self.lengths[lead]
-                       - rf[_POS] - self.lane_map[rf[_LANE]][1])
-                if not recoverable(FLOAT, self.P, gap, rf[_SPEED] - rl[_SPEED], self.decel[f]):
+                gap = xl - self.lengths[lead] - xf
+                if not recoverable(FLOAT, self.P, gap, res[f][_SPEED] - res[lead][_SPEED], self.decel[f]):
                     return f
         return None
 

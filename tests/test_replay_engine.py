@@ -186,25 +186,29 @@ def test_exact_insertion_at_boundaries(rp: Replayer) -> None:
     assert res["min_gap"]["time"] == 0.0 or res["min_gap"]["value"] > 0.0
 
 
-def test_runtime_monitor_hands_a_blind_plan_back(rp: Replayer) -> None:
-    """Ref-12: reference holds p (its cooperating vehicle's p−1) at 27 m/s; the slower
-    truck ahead of it is in no neighbourhood.  Followed blind (the plan given as an
-    override, which the monitor leaves alone) p runs into it; with the monitor the plan
-    is handed back and IDM brakes in time."""
+def _reference_plan(scn: Scenario) -> Plan:
+    """reference's first decision for ``scn`` over floats, as the replay makes it."""
     from scenarios.replay import merge_state
     from strategies.arith import FLOAT
     from strategies.controllers import plan
     from strategies.state import Vehicle
 
+    vehicles = [Vehicle(v.id, v.type, v.lane, float(v.x), float(v.v)) for v in scn.vehicles]
+    return plan(merge_state(scn.target, vehicles, scn.world()), "reference", scn.world(), FLOAT)
+
+
+def test_runtime_monitor_hands_a_blind_plan_back(rp: Replayer) -> None:
+    """Ref-12: reference holds p (its cooperating vehicle's p−1) at 27 m/s; the slower
+    truck ahead of it is in no neighbourhood.  Followed blind (the plan given as an
+    override, which the monitor leaves alone) p runs into it; with the monitor the plan
+    is handed back and IDM brakes in time."""
     scn = scenario("blind", [veh("q", "inner", -26.0, 17.0), veh("pm1", "outer", -7.0, 17.0, "CAT"),
                              veh("p", "outer", -27.0, 27.0), veh("pp1", "outer", -109.0, 24.0, "CAT"),
                              veh("R", "ramp", -22.0, 11.0, "CAT")], horizon=40.0, target="R")
     monitored = rp.run(scn, "reference")
     assert monitored["path"][:2] == ["catcat.ramp_adjust", "fallback"], monitored["path"]
     assert monitored["collisions"] == [] and monitored["verdict"] in ("safe", "no_merge"), monitored
-    state = merge_state("R", [Vehicle(v.id, v.type, v.lane, float(v.x), float(v.v)) for v in scn.vehicles],
-                        scn.world())
-    blind = rp.run(scn, "reference", plan_override=plan(state, "reference", scn.world(), FLOAT))
+    blind = rp.run(scn, "reference", plan_override=_reference_plan(scn))
     assert blind["verdict"] == "collision", blind["verdict"]
 
 
@@ -214,17 +218,10 @@ def test_runtime_monitor_keeps_a_planned_lane_change_out_of_unplanned_traffic(rp
     lane at 14.7 s.  pp1, in no plan, overtakes p on the inner lane at 4.5 s and is right
     behind that spot at 14.7 s.  Followed blind, pm1 changes in front of pp1 and they
     collide; with the monitor the change is not made, the plan is handed back."""
-    from scenarios.replay import merge_state
-    from strategies.arith import FLOAT
-    from strategies.controllers import plan
-    from strategies.state import Vehicle
-
     scn = scenario("intruder", [veh("qp1", "inner", -699.0, 17.0), veh("pm1", "outer", -280.8975, 19.125),
                                 veh("p", "outer", -287.3, 17.0), veh("pp1", "outer", -385.0, 25.5),
                                 veh("R", "ramp", -143.0, 11.0, "CAT")], horizon=40.0, target="R")
-    state = merge_state("R", [Vehicle(v.id, v.type, v.lane, float(v.x), float(v.v)) for v in scn.vehicles],
-                        scn.world())
-    first = plan(state, "reference", scn.world(), FLOAT)
+    first = _reference_plan(scn)
     assert first.path == ("lc.direct", "gap.no_leader")
     assert {vp.id: vp.to_lane for vp in first.vehicles}["pm1"] == "inner"
     blind = rp.run(scn, "reference", plan_override=first)

@@ -287,16 +287,11 @@ def test_a_shapes_corners_do_not_depend_on_what_the_worker_did_before() -> None:
 def test_corners_prefer_states_that_plan_hands_to_p() -> None:
     """A counterexample marked ``selected`` is one where §3.2.1 picks the shape's p, so
     that ``plan`` itself — what a SUMO replay runs — takes the counterexample's path."""
-    from strategies.controllers import plan
-    from strategies.state import MergeState
     from verify.corners import corners_shape
+    from verify.recheck import plan_takes
 
     found = corners_shape(("paper", shapes()[1], Domain(), DEFAULT, 2, 0, 10_000))
     chosen = [f for f in found if f["selected"] and f["obligation"] != "defined"]
     assert chosen
-    ar = ExactArith()
     for f in chosen:
-        nb = exact_neighbourhood(f["shape"], f["values"], ar)
-        outer = tuple(v for v in (nb.pm1, nb.p, nb.pp1) if v is not None)
-        inner = tuple(v for v in (nb.q, nb.qp1) if v is not None)
-        assert plan(MergeState(nb.R, outer, inner), "paper", DEFAULT, ar).path == f["path"], f
+        assert plan_takes("paper", f["shape"], f["values"], DEFAULT, f["path"]), f

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from fractions import Fraction as F
 
@@ -89,15 +90,21 @@ def shapes() -> list[Shape]:
     return out
 
 
+def neighbourhood(shape: Shape, x: Callable[[str], Num], v: Callable[[str], Num]) -> Neighbourhood:
+    """The shape's vehicles in their roles (absent ones None), state by name: ``x(name)``,
+    ``v(name)`` — z3 variables for the proofs, exact values for a re-check."""
+    def veh(name: str, vtype: str | None, lane: str) -> Vehicle | None:
+        return Vehicle(name, vtype, lane, x(name), v(name)) if vtype else None
+
+    return Neighbourhood(veh("R", shape.R, "ramp"), veh("p", shape.p, "outer"),  # type: ignore[arg-type]
+                         veh("pm1", shape.pm1, "outer"), veh("pp1", shape.pp1, "outer"),
+                         veh("q", "CAV" if shape.q else None, "inner"),
+                         veh("qp1", "CAV" if shape.qp1 else None, "inner"))
+
+
 def symbolic_state(shape: Shape, dom: Domain, P: Params = DEFAULT) -> tuple[Neighbourhood, list[z3.BoolRef]]:
     """z3 variables for the shape's vehicles and the domain constraints on them."""
-    def veh(name: str, vtype: str | None, lane: str) -> Vehicle | None:
-        return Vehicle(name, vtype, lane, z3.Real(f"{name}.x"), z3.Real(f"{name}.v")) if vtype else None
-
-    nb = Neighbourhood(veh("R", shape.R, "ramp"), veh("p", shape.p, "outer"),  # type: ignore[arg-type]
-                       veh("pm1", shape.pm1, "outer"), veh("pp1", shape.pp1, "outer"),
-                       veh("q", "CAV" if shape.q else None, "inner"),
-                       veh("qp1", "CAV" if shape.qp1 else None, "inner"))
+    nb = neighbourhood(shape, lambda n: z3.Real(f"{n}.x"), lambda n: z3.Real(f"{n}.v"))
     return nb, conditions(SymArith([]), nb, dom, P)
 
 

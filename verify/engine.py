@@ -240,8 +240,7 @@ ROUNDS = (300, 2_000)
 
 
 def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], hint: set[str],
-           extra_axioms: list[z3.BoolRef], rounds: tuple[int, ...] = ROUNDS, final: bool = True
-           ) -> tuple[str, z3.ModelRef | None]:
+           extra_axioms: list[z3.BoolRef]) -> tuple[str, z3.ModelRef | None]:
     """Slices of the path condition (reference's own check of the fact, then the case
     logic's guards too) and the whole of it, in rounds of growing timeouts.  Dropping
     hypotheses only weakens a query, so unsat on a slice is final; a model is only ever
@@ -252,7 +251,7 @@ def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], h
     slices = [g, sl.case_guards() + g] if g else [[], sl.case_guards()]
     queries = [sl.axioms_for(core + gs) + gs + core for gs in slices]
     r, m = "unknown", None
-    for ms in rounds:
+    for ms in ROUNDS:
         for q in list(queries):
             r, _ = solver.check(q, ms=ms)
             if r == "unsat":
@@ -262,7 +261,7 @@ def tiered(solver: Solver, pr: PathResult, sl: Slicer, viol: list[z3.BoolRef], h
         r, m = full(solver, pr, defined(pr) + core, ms=ms)
         if r != "unknown":
             return r, m
-    return full(solver, pr, defined(pr) + core) if final else (r, m)
+    return full(solver, pr, defined(pr) + core)
 
 
 def full(solver: Solver, pr: PathResult, fs: list[z3.BoolRef], guards: list[z3.BoolRef] | None = None,

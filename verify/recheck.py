@@ -19,9 +19,10 @@ from strategies.kinematics import min_gap
 from strategies.params import Params
 from strategies.plan import Plan
 from strategies.safety import conditions
-from strategies.state import MergeState, Neighbourhood, Vehicle, candidates
+from strategies.state import MergeState, Neighbourhood, candidates
 
 from .domain import Domain, Shape
+from .domain import neighbourhood as domain_neighbourhood
 from .obligations import Check, checks, everyone, gap, physical
 
 
@@ -33,15 +34,7 @@ class Verdict:
 
 
 def neighbourhood(shape: Shape, values: dict[str, Fraction], ar: ExactArith) -> Neighbourhood:
-    def veh(name: str, vtype: str | None, lane: str) -> Vehicle | None:
-        if not vtype:
-            return None
-        return Vehicle(name, vtype, lane, ar.num(values[f"{name}.x"]), ar.num(values[f"{name}.v"]))
-
-    return Neighbourhood(veh("R", shape.R, "ramp"), veh("p", shape.p, "outer"),  # type: ignore[arg-type]
-                         veh("pm1", shape.pm1, "outer"), veh("pp1", shape.pp1, "outer"),
-                         veh("q", "CAV" if shape.q else None, "inner"),
-                         veh("qp1", "CAV" if shape.qp1 else None, "inner"))
+    return domain_neighbourhood(shape, lambda n: ar.num(values[f"{n}.x"]), lambda n: ar.num(values[f"{n}.v"]))
 
 
 def violation(controller: str, shape: Shape, values: dict[str, Fraction], dom: Domain, P: Params,
@@ -118,8 +111,9 @@ def _state(nb: Neighbourhood) -> MergeState:
 
 
 def selected(shape: Shape, values: dict[str, Fraction], P: Params) -> bool:
-    """Does §3.2.1 hand this state to the shape's p, exactly?  Only then do ``plan`` and a
-    replay in SUMO take the path the decision for p takes."""
+    """Does §3.2.1 hand this state to the shape's p?  Only then do ``plan`` and a replay
+    in SUMO take the path the decision for p takes.  The offsets are exact; the order is
+    ``candidates``' own (which, as in a replay, compares them as floats)."""
     ar = ExactArith()
     try:
         return candidates(ar, P, _state(neighbourhood(shape, values, ar)))[0].id == "p"
