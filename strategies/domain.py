@@ -1,0 +1,115 @@
+"""The admissible states every proof is about — stated once (trusted core).
+
+Pure: conditions over an ``Arith`` (z3 constraints through ``verify.symbolic.SymArith``,
+truth values over ``ExactArith``), so the proofs, the exact re-check and the replay's
+``in_domain`` of every decision (SPEC §5) read the same definition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from fractions import Fraction as F
+
+from .arith import Arith, Bool, ExactArith, Num, Undecided
+from .params import DEFAULT, Params
+from .safety import recoverable
+from .state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
+
+
+@dataclass(frozen=True)
+class Domain:
+    """Ranges of the state at the decision instant (SI units; SPEC §1 coordinates).
+
+    Defaults are the paper's ranges: mainline speeds 60–100 km/h (§3.1, §3.2.2), ramp
+    speeds up to v_ramp, R on the ramp upstream of the acceleration lane, mainline
+    vehicles across the control zone and the acceleration lane, every initial same-lane
+    gap ≥ S_safe and recoverable by comfortable braking.  ``post_merge`` is how long after
+    t_merge ``gap.continuous`` looks: as long as the plan holds its vehicles.
+    """
+
+    R_x: tuple[F, F] = (F(-390), F(-1))
+    R_v: tuple[F, F] = (F(10), DEFAULT.v_ramp)
+    main_x: tuple[F, F] = (F(-700), F(300))
+    main_v: tuple[F, F] = (DEFAULT.v_min, DEFAULT.v_max)
+    post_merge: F = DEFAULT.plan_hold  # as long as the plan holds its vehicles
+
+    def describe(self, P: Params = DEFAULT) -> dict:
+        d = {k: [float(a) for a in v] if isinstance(v, tuple) else float(v) for k, v in asdict(self).items()}
+        d["initial_gaps"] = (f">= S_safe = {float(P.S_safe)} m in every lane (bumper to bumper), and a "
+                             "follower closing in can keep S_safe braking at its comfortable decel: "
+                             "gap - S_safe >= (v_f - v_l)^2 / (2 decel_f)")
+        d["inner_lane"] = "CAV only"
+        d["vehicles"] = ("R; p with p-1, p+1 (outer) and q, q+1 (inner) each present or absent; every type; "
+                         "any number of further vehicles in each lane, checked by the pair lemma")
+        d["heavy_flow"] = f"p-1 to p+1 within {float(P.heavy_span)} m (Params.heavy_span)"
+        d["time"] = f"continuous, t in [0, t_merge + {float(self.post_merge)} s]"
+        d["unplanned_traffic"] = ("constant model: vehicles a plan leaves out keep lane and speed (the "
+                                  "replay's runtime monitor hands the plan back, before a planned lane "
+                                  "change if need be, when that fails: DEVIATIONS Ref-12)")
+        return d
+
+
+def apart(ar: Arith, P: Params, lead: Vehicle, follow: Vehicle) -> list[Bool]:
+    """S_safe, and a follower closing in can still keep it by braking comfortably
+    (g − S ≥ Δv² / 2b_f): a state on a collision course no controller can undo — e.g.
+    p+1 1.3 m behind p and 8 m/s faster — is not admissible."""
+    g, dv = lead.x - ar.num(P.types[lead.vtype].length) - follow.x, follow.v - lead.v
+    return [ar.ge(g, ar.num(P.S_safe)), recoverable(ar, P, g, dv, ar.num(P.types[follow.vtype].decel))]
+
+
+def conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -> list[Bool]:
+    """The domain as conditions on one cooperative vehicle's neighbourhood."""
+
+    def rng(e: Num, lo: F, hi: F) -> list[Bool]:
+        return [ar.ge(e, ar.num(lo)), ar.le(e, ar.num(hi))]
+
+    R, p, pm1, pp1, q, qp1 = nb.R, nb.p, nb.pm1, nb.pp1, nb.q, nb.qp1
+    cs = rng(R.x, *dom.R_x) + rng(R.v, *dom.R_v)
+    for v in (p, pm1, pp1, q, qp1):
+        if v is not None:
+            cs += rng(v.x, *dom.main_x) + rng(v.v, *dom.main_v)
+    if pm1 is not None:
+        cs += apart(ar, P, pm1, p)
+    if pp1 is not None:
+        cs += apart(ar, P, p, pp1)
+    if q is not None:
+        cs.append(ar.ge(q.x, p.x))  # q: the nearest inner vehicle at or ahead of p (Fig. 2)
+    if qp1 is not None:
+        cs.append(ar.lt(qp1.x, p.x))
+    if q is not None and qp1 is not None:
+        cs += apart(ar, P, q, qp1)
+    return cs
+
+
+def state_conditions(ar: Arith, state: MergeState, P: Params = DEFAULT) -> list[Bool]:
+    """What a whole state must satisfy beyond its neighbourhoods: every vehicle at a
+    speed in [0, v_max], CAVs only on the inner lane, and every pair of lane neighbours
+    apart (S_safe and recoverable), in every lane."""
+    zero, v_max = ar.num(0), ar.num(P.v_max)
+    cs: list[Bool] = []
+    for v in (state.R, *state.outer, *state.inner):
+        cs += [ar.le(zero, v.v), ar.le(v.v, v_max)]
+    for lane in (state.outer, state.inner):
+        row = sorted(lane, key=lambda v: float(v.x))
+        for follow, lead in zip(row, row[1:], strict=False):
+            cs += apart(ar, P, lead, follow)
+    return cs
+
+
+def in_domain(state: MergeState, P: Params = DEFAULT, dom: Domain | None = None) -> bool:
+    """Is this whole state one the proofs are about?  Exactly, on the rationals of its
+    floats: the whole-state conditions, and every neighbourhood ``plan`` may try (the
+    §3.2.1 candidates') inside the proofs' domain."""
+    dom = dom or Domain()
+    ar = ExactArith()
+
+    def exact(v: Vehicle) -> Vehicle:
+        return Vehicle(v.id, v.vtype, v.lane, ar.num(F(v.x)), ar.num(F(v.v)))
+
+    st = MergeState(exact(state.R), tuple(map(exact, state.outer)), tuple(map(exact, state.inner)))
+    try:
+        if not all(state_conditions(ar, st, P)):
+            return False
+        return all(all(conditions(ar, neighbourhood(st, p), dom, P)) for p in candidates(ar, P, st))
+    except (Undecided, ArithmeticError):
+        return False
