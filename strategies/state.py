@@ -26,6 +26,9 @@ class MergeState:
     R: Vehicle
     outer: tuple[Vehicle, ...]  # any order
     inner: tuple[Vehicle, ...]
+    # Vehicles no plan may include (SPEC §4 ``actions``: a scripted vehicle is traffic
+    # outside every plan); they still count as traffic every plan is checked against.
+    fixed: frozenset[str] = frozenset()
 
 
 @dataclass(frozen=True)
