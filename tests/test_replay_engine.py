@@ -152,7 +152,7 @@ def test_dead_end_is_diverged_and_emergency(rp: Replayer) -> None:
 
 
 def test_fallback_replans_every_second(rp: Replayer, monkeypatch: pytest.MonkeyPatch) -> None:
-    import scenarios.replay as replay
+    import scenarios.replay_run as replay_run
 
     calls: list[float] = []
 
@@ -165,7 +165,7 @@ def test_fallback_replans_every_second(rp: Replayer, monkeypatch: pytest.MonkeyP
         merge = VehiclePlan("R", "CAV", "ramp", Trajectory(R.x, R.v, ((0.0, 0.0),)), 0.5, "outer")
         return Plan("reference", ("lc.direct", "gap.ok"), True, (merge,))
 
-    monkeypatch.setattr(replay, "_decide", fake)
+    monkeypatch.setattr(replay_run, "decide", fake)
     scn = scenario("fb", [veh("R", "ramp", 10.0, 10.0), veh("o", "outer", -500.0, 20.0)])
     res = rp.run(scn, "reference")
     assert [round(x, 6) for x in calls] == [10.0, 20.0, 30.0]  # t = 0, 1, 2 s

@@ -1,0 +1,54 @@
+"""A finished replay as SPEC §5 ``mergeproof.replay/1``: the verdict and the result."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from scenarios.replay_metrics import Metrics, rounded
+from scenarios.scenario import Scenario
+
+FORMAT = "mergeproof.replay/1"
+DIVERGENCE_LIMIT = 0.05  # m, SPEC §5 verdict "diverged"
+
+
+def verdict(m: Metrics) -> str:
+    """SPEC §5: contact first, then a plan SUMO did not execute, then gaps, then the merge."""
+    if m.collisions:
+        return "collision"
+    if m.divergence > DIVERGENCE_LIMIT or m.lane_failures:
+        return "diverged"
+    if m.violations:
+        return "gap_violation"
+    if m.merge is None:
+        return "no_merge"
+    return "safe"
+
+
+def result(scn: Scenario, controller: str, path: list[str], m: Metrics) -> dict[str, Any]:
+    """The ``mergeproof.replay/1`` object of a finished run (``m.finish()`` called)."""
+    import libsumo
+
+    if m.min_gap is None:
+        min_gap: dict[str, Any] = {"value": None, "time": None, "leader": None, "follower": None}
+    else:
+        g, t, lead, f = m.min_gap
+        min_gap = {"value": rounded(g), "time": rounded(t), "leader": lead, "follower": f}
+    return {
+        "format": FORMAT,
+        "scenario": scn.name,
+        "controller": controller,
+        "sumo": libsumo.getVersion()[1].removeprefix("SUMO ").strip(),
+        "path": list(path),
+        "verdict": verdict(m),
+        "merged": m.merge is not None,
+        "merge_time": rounded(m.merge[0]) if m.merge else None,
+        "merge_x": rounded(m.merge[1]) if m.merge else None,
+        "min_gap": min_gap,
+        "collisions": m.collisions,
+        "gap_violations": m.violations,
+        "emergency_braking": [
+            {"time": rounded(tb), "vehicle": vid, "decel": rounded(d)}
+            for vid, (tb, d) in sorted(m.braking.items(), key=lambda kv: (kv[1][0], kv[0]))
+        ],
+        "plan_divergence_m": rounded(m.divergence),
+    }

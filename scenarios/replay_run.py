@@ -1,0 +1,247 @@
+"""One replay from t = 0 to the horizon: decisions, plans in force, the step loop.
+
+Planned vehicles follow their plan exactly (speed mode 32, lane-change mode 0,
+``setSpeed`` to the planned speed at the end of each step: with the ballistic update
+that reproduces piecewise-constant acceleration); every other vehicle is IDM + LC2013.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from scenarios.network import Geometry, build_network, geometry
+from scenarios.replay_metrics import Metrics
+from scenarios.replay_monitor import Intervention, Monitor
+from scenarios.replay_result import result
+from scenarios.replay_sumo import (
+    LANE,
+    LC_MODE_DEFAULT,
+    LC_MODE_PLAN,
+    POS,
+    SPEED,
+    SPEED_MODE_DEFAULT,
+    SPEED_MODE_PLAN,
+    SUBSCRIBED,
+    Results,
+    Session,
+    check_insertion,
+    routes_xml,
+    sumo_options,
+)
+from scenarios.replay_tracks import EPS_T, NEVER, Track, complete_lane_change, next_gate, tracks
+from scenarios.scenario import Scenario
+from strategies.arith import FLOAT
+from strategies.params import Params
+from strategies.plan import LANES, Plan
+from strategies.state import MergeState, Vehicle
+
+CONTROLLERS = ("paper", "reference", "none")
+REPLAN_PERIOD = 1.0  # s between re-plans while the controller answers "fallback"
+
+
+def merge_state(target: str, vehicles: list[Vehicle], P: Params) -> MergeState:
+    """R and the mainline vehicles by lane (the heavy-flow switch is part of the case logic)."""
+    R = next(v for v in vehicles if v.id == target)
+    outer = tuple(v for v in vehicles if v.lane == "outer")
+    inner = tuple(v for v in vehicles if v.lane == "inner")
+    return MergeState(R=R, outer=outer, inner=inner)
+
+
+def decide(scn: Scenario, vehicles: list[Vehicle], controller: str, P: Params) -> Plan:
+    """The controller's decision for ``scn.target`` in the traffic ``vehicles``."""
+    from strategies.arith import Undefined
+    from strategies.controllers import plan as controller_plan
+
+    try:
+        return controller_plan(merge_state(scn.target, vehicles, P), controller, P, FLOAT)
+    except Undefined as exc:
+        # A formula undefined in this state (e.g. R at rest) is no decision: R is held
+        # and asked again later, the run ends in a non-safe verdict, it does not crash.
+        return Plan(controller, (), False, note=f"controller undefined: {exc}")
+
+
+def check_controller(controller: str) -> None:
+    """``ValueError`` unless ``controller`` is one a replay can run."""
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
+
+
+def run_scenario(
+    session: Session, scn: Scenario, controller: str, plan_override: Plan | None = None
+) -> dict[str, Any]:
+    """Replay ``scn`` under ``controller`` in ``session``; ``plan_override`` (tests)
+    replaces the controller's first decision (no re-plans follow it)."""
+    check_controller(controller)
+    P = scn.world()
+    geo = geometry(P)
+    routes = session.workdir() / "scenario.rou.xml"
+    routes.write_text(routes_xml(scn, P, geo), encoding="utf-8")
+    session.load(sumo_options(build_network(P), routes, P))
+    return _Run(scn, controller, P, geo, plan_override).go()
+
+
+class _Run:
+    """The state of one run in progress: the plan in force (its tracks), its lane changes
+    requested but not confirmed, when it hands its vehicles back, when to ask again."""
+
+    def __init__(self, scn: Scenario, controller: str, P: Params, geo: Geometry, plan_override: Plan | None):
+        import libsumo
+
+        self.scn, self.controller, self.P, self.geo = scn, controller, P, geo
+        self.plan_override = plan_override
+        self.veh_api = libsumo.vehicle
+        self.dt = float(P.step)
+        self.v_max = float(P.v_max)
+        self.vtypes = {v.id: v.type for v in scn.vehicles}
+        lengths = {v.id: float(P.types[v.type].length) for v in scn.vehicles}
+        self.m = Metrics(
+            s_safe=float(P.S_safe),
+            dt=self.dt,
+            lane_map={lid: (LANES.index(lane), off) for lid, (lane, off) in geo.lane_offsets().items()},
+            lengths=lengths,
+            brake_dv={v.id: -(float(P.types[v.type].decel) + 1e-6) * self.dt for v in scn.vehicles},
+            target=scn.target,
+        )
+        # Ref-12: reference's runtime monitor (paper follows its plans blind, as printed).
+        self.monitor: Monitor | None = None
+        if controller == "reference" and plan_override is None:
+            decel = {v.id: float(P.types[v.type].decel) for v in scn.vehicles}
+            self.monitor = Monitor(P, lengths, decel, self.dt)
+        self.k_end = round(scn.horizon / self.dt)
+        self.res: Results = {}
+        self.path: list[str] = []
+        self.decisions: list[tuple[str, ...]] = []
+        self.tracks: dict[str, Track] = {}
+        self.replan_at: float | None = None
+        self.pending: list[Track] = []  # lane changes requested, not yet confirmed
+        self.k_release = self.k_end + 1  # the step at which the plan hands its vehicles back
+        self.gate_at = NEVER  # the first step at which a planned lane change is still to be gated
+
+    def state_now(self) -> list[Vehicle]:
+        """Every vehicle at the last step, in SPEC coordinates."""
+        out = []
+        for vid, r in self.res.items():
+            lane, x = self.geo.from_sumo(r[LANE], r[POS])
+            out.append(Vehicle(vid, self.vtypes[vid], lane, x, r[SPEED]))
+        return out
+
+    def release(self, ids: set[str]) -> None:
+        """Hand ``ids`` back to SUMO's own driving."""
+        for vid in ids:
+            if vid in self.res:
+                self.veh_api.setSpeed(vid, -1)
+                self.veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
+                self.veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
+
+    def adopt(self, plan: Plan, k: int) -> None:
+        """Put ``plan``, decided at step ``k``, in force."""
+        veh_api, target = self.veh_api, self.scn.target
+        # Consecutive identical decisions (repeated fallbacks) are named once.
+        if not self.decisions or self.decisions[-1] != plan.path:
+            self.decisions.append(plan.path)
+            self.path.extend(plan.path)
+        t = k * self.dt
+        new = tracks(plan, t, self.v_max, (k, self.k_end, self.dt))
+        self.release(self.tracks.keys() - new.keys())
+        for vid in new.keys() - self.tracks.keys():
+            veh_api.setSpeedMode(vid, SPEED_MODE_PLAN)
+            veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
+        self.tracks = new
+        self.gate_at = next_gate(new)
+        self.pending = []
+        # The plan holds its vehicles until t_merge + plan_hold (what the proofs cover).
+        self.k_release = self.k_end + 1
+        if plan.merge_time is not None and new:
+            hold = float(plan.merge_time) + float(self.P.plan_hold)
+            self.k_release = k + math.ceil(hold / self.dt - 1e-9)
+        fallback = (not plan.feasible) or plan.path == ("fallback",)
+        if target not in self.tracks and target in self.res:
+            # R must not merge while the decision is infeasible, even when the plan
+            # gives it no trajectory: SUMO drives it, but keeps it on its lane.
+            veh_api.setLaneChangeMode(target, LC_MODE_PLAN if fallback else LC_MODE_DEFAULT)
+        self.replan_at = t + REPLAN_PERIOD if fallback and self.plan_override is None else None
+
+    def abort(self, k: int, why: Intervention) -> None:
+        """The plan's assumption failed (Ref-12, ``why``): its vehicles go back to their
+        own driving before anything else of it is carried out; R does not merge on it
+        and is asked again (counted as a fallback)."""
+        self.release(set(self.tracks))
+        self.tracks, self.pending, self.k_release, self.gate_at = {}, [], self.k_end + 1, NEVER
+        self.decisions.append(("fallback",))
+        self.path.append("fallback")
+        r = self.res.get(self.scn.target)
+        if r is not None and self.m.lane_map[r[LANE]][0] == 0:
+            self.veh_api.setLaneChangeMode(self.scn.target, LC_MODE_PLAN)
+            self.replan_at = k * self.dt + REPLAN_PERIOD
+
+    def go(self) -> dict[str, Any]:
+        """Run to the horizon; the ``mergeproof.replay/1`` result."""
+        import libsumo
+
+        scn, m, geo, veh_api, dt, monitor = self.scn, self.m, self.geo, self.veh_api, self.dt, self.monitor
+        # The first step inserts every vehicle (depart 0) without moving it: that
+        # state is scenario time 0.
+        libsumo.simulationStep()
+        for vid in veh_api.getIDList():
+            veh_api.subscribe(vid, SUBSCRIBED)
+        self.res = veh_api.getAllSubscriptionResults()
+        check_insertion(scn, geo, self.res)
+        if self.controller != "none":
+            first = self.plan_override
+            if first is None:
+                first = decide(scn, self.state_now(), self.controller, self.P)
+            self.adopt(first, 0)
+
+        m.measure(0, 0.0, self.res, self.tracks)
+        step, get_collisions = libsumo.simulationStep, libsumo.simulation.getCollisions
+        get_all, set_speed, measure = veh_api.getAllSubscriptionResults, veh_api.setSpeed, m.measure
+        for k in range(1, self.k_end + 1):
+            t = k * dt
+            res = self.res
+            if k == self.k_release:
+                self.release(set(self.tracks))
+                self.tracks = {}
+            if monitor is not None and self.tracks and k >= self.gate_at:
+                why = monitor.gate(k, self.tracks, m, res)
+                if why is not None:
+                    self.abort(k, why)
+            for tr in self.tracks.values():
+                # A commanded speed persists in SUMO, so an unchanged one (constant
+                # pieces) is not sent again.
+                v_cmd = tr.pv[k - tr.k0]
+                if v_cmd != tr.last_cmd and tr.id in res:
+                    set_speed(tr.id, v_cmd)
+                    tr.last_cmd = v_cmd
+                if k >= tr.k_switch and not tr.requested and tr.id in res:
+                    # Lane changes happen after the move in SUMO's step: request one
+                    # step early so the vehicle is in the new lane at the first step
+                    # time >= the planned instant, on the edge it will be on by then.
+                    lane_id, _ = geo.to_sumo(tr.to_lane or tr.lane, tr.px[k - tr.k0])
+                    veh_api.changeLane(tr.id, int(lane_id.rpartition("_")[2]), 0.0)
+                    tr.requested = True
+                    self.pending.append(tr)
+                    self.gate_at = next_gate(self.tracks)
+            step()
+            res = self.res = get_all()
+            if self.pending:
+                for tr in self.pending:
+                    if tr.id in res:
+                        complete_lane_change(veh_api, geo, m.lane_map, tr, res[tr.id])
+                self.pending = [tr for tr in self.pending if not tr.changed]
+            collisions = get_collisions()
+            if collisions:
+                m.collide(t, collisions, geo)
+            measure(k, t, res, self.tracks)
+            if monitor is not None and self.tracks:
+                why = monitor.watch(k, self.tracks, m, res)
+                if why is not None:
+                    self.abort(k, why)
+            if self.replan_at is not None and t + EPS_T >= self.replan_at:
+                r = res.get(scn.target)
+                if r is None or m.lane_map[r[LANE]][0] != 0:
+                    self.replan_at = None  # R is gone or on the mainline: nothing left to decide
+                else:
+                    self.adopt(decide(scn, self.state_now(), self.controller, self.P), k)
+        m.finish()
+        return result(scn, self.controller, self.path, m)
