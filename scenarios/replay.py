@@ -17,7 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from scenarios.replay_result import FORMAT
-from scenarios.replay_run import CONTROLLERS, check_controller, merge_state, run_scenario
+from scenarios.replay_run import CONTROLLERS, Observer, check_controller, merge_state, run_scenario
 from scenarios.replay_sumo import (
     LC_MODE_DEFAULT,
     LC_MODE_PLAN,
@@ -37,10 +37,14 @@ ProgressFn = Callable[[int, int, str, dict[str, Any]], None]
 class Replayer(Session):
     """A libsumo session that replays scenarios (``Session``: started once, loaded per run)."""
 
-    def run(self, scn: Scenario, controller: str, plan_override: Plan | None = None) -> dict[str, Any]:
+    def run(
+        self, scn: Scenario, controller: str, plan_override: Plan | None = None,
+        observe: Observer | None = None,
+    ) -> dict[str, Any]:
         """Replay ``scn`` under ``controller``; ``plan_override`` (tests) replaces the
-        controller's first decision (no re-plans follow it)."""
-        return run_scenario(self, scn, controller, plan_override)
+        controller's first decision (no re-plans follow it); ``observe`` (tests) is
+        called with (t, subscription results) after every step."""
+        return run_scenario(self, scn, controller, plan_override, observe)
 
 
 def replay_scenario(scn: Scenario, controller: str, replayer: Replayer | None = None) -> dict[str, Any]:

@@ -8,12 +8,14 @@ that reproduces piecewise-constant acceleration); every other vehicle is IDM + L
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 from scenarios.network import Geometry, build_network, geometry
 from scenarios.replay_metrics import Metrics
 from scenarios.replay_monitor import Intervention, Monitor
 from scenarios.replay_result import result
+from scenarios.replay_script import Scripts
 from scenarios.replay_sumo import (
     LANE,
     LC_MODE_DEFAULT,
@@ -39,22 +41,28 @@ from strategies.state import MergeState, Vehicle
 CONTROLLERS = ("paper", "reference", "none")
 REPLAN_PERIOD = 1.0  # s between re-plans while the controller answers "fallback"
 
+#: A test's window on the run: called with (t, results) after every step's measurement.
+Observer = Callable[[float, Results], None]
 
-def merge_state(target: str, vehicles: list[Vehicle], P: Params) -> MergeState:
-    """R and the mainline vehicles by lane (the heavy-flow switch is part of the case logic)."""
+
+def merge_state(
+    target: str, vehicles: list[Vehicle], P: Params, fixed: frozenset[str] = frozenset()
+) -> MergeState:
+    """R and the mainline vehicles by lane (the heavy-flow switch is part of the case logic);
+    ``fixed``: the vehicles no plan may include (scripted ones, SPEC §4)."""
     R = next(v for v in vehicles if v.id == target)
     outer = tuple(v for v in vehicles if v.lane == "outer")
     inner = tuple(v for v in vehicles if v.lane == "inner")
-    return MergeState(R=R, outer=outer, inner=inner)
+    return MergeState(R=R, outer=outer, inner=inner, fixed=fixed)
 
 
-def decide(scn: Scenario, vehicles: list[Vehicle], controller: str, P: Params) -> Plan:
-    """The controller's decision for ``scn.target`` in the traffic ``vehicles``."""
+def decide(state: MergeState, controller: str, P: Params) -> Plan:
+    """The controller's decision for ``state.R``."""
     from strategies.arith import Undefined
     from strategies.controllers import plan as controller_plan
 
     try:
-        return controller_plan(merge_state(scn.target, vehicles, P), controller, P, FLOAT)
+        return controller_plan(state, controller, P, FLOAT)
     except Undefined as exc:
         # A formula undefined in this state (e.g. R at rest) is no decision: R is held
         # and asked again later, the run ends in a non-safe verdict, it does not crash.
@@ -68,28 +76,31 @@ def check_controller(controller: str) -> None:
 
 
 def run_scenario(
-    session: Session, scn: Scenario, controller: str, plan_override: Plan | None = None
+    session: Session, scn: Scenario, controller: str, plan_override: Plan | None = None,
+    observe: Observer | None = None,
 ) -> dict[str, Any]:
     """Replay ``scn`` under ``controller`` in ``session``; ``plan_override`` (tests)
-    replaces the controller's first decision (no re-plans follow it)."""
+    replaces the controller's first decision (no re-plans follow it); ``observe``
+    (tests) sees every step."""
     check_controller(controller)
     P = scn.world()
     geo = geometry(P)
     routes = session.workdir() / "scenario.rou.xml"
     routes.write_text(routes_xml(scn, P, geo), encoding="utf-8")
     session.load(sumo_options(build_network(P), routes, P))
-    return _Run(scn, controller, P, geo, plan_override).go()
+    return _Run(scn, controller, P, geo, plan_override, observe).go()
 
 
 class _Run:
     """The state of one run in progress: the plan in force (its tracks), its lane changes
     requested but not confirmed, when it hands its vehicles back, when to ask again."""
 
-    def __init__(self, scn: Scenario, controller: str, P: Params, geo: Geometry, plan_override: Plan | None):
+    def __init__(self, scn: Scenario, controller: str, P: Params, geo: Geometry,
+                 plan_override: Plan | None, observe: Observer | None) -> None:
         import libsumo
 
         self.scn, self.controller, self.P, self.geo = scn, controller, P, geo
-        self.plan_override = plan_override
+        self.plan_override, self.observe = plan_override, observe
         self.veh_api = libsumo.vehicle
         self.dt = float(P.step)
         self.v_max = float(P.v_max)
@@ -103,6 +114,7 @@ class _Run:
             brake_dv={v.id: -(float(P.types[v.type].decel) + 1e-6) * self.dt for v in scn.vehicles},
             target=scn.target,
         )
+        self.scripts = Scripts(scn, geo, self.m.lane_map, self.dt, self.v_max)
         # Ref-12: reference's runtime monitor (paper follows its plans blind, as printed).
         self.monitor: Monitor | None = None
         if controller == "reference" and plan_override is None:
@@ -126,6 +138,10 @@ class _Run:
             out.append(Vehicle(vid, self.vtypes[vid], lane, x, r[SPEED]))
         return out
 
+    def state_for_controller(self) -> MergeState:
+        """The state handed to the controller now; scripted vehicles are ``fixed``."""
+        return merge_state(self.scn.target, self.state_now(), self.P, self.scripts.ids)
+
     def release(self, ids: set[str]) -> None:
         """Hand ``ids`` back to SUMO's own driving."""
         for vid in ids:
@@ -143,6 +159,8 @@ class _Run:
             self.path.extend(plan.path)
         t = k * self.dt
         new = tracks(plan, t, self.v_max, (k, self.k_end, self.dt))
+        for vid in self.scripts.ids & new.keys():
+            del new[vid]  # the script wins: a plan that includes a scripted vehicle (paper) cannot move it
         self.release(self.tracks.keys() - new.keys())
         for vid in new.keys() - self.tracks.keys():
             veh_api.setSpeedMode(vid, SPEED_MODE_PLAN)
@@ -190,10 +208,13 @@ class _Run:
         if self.controller != "none":
             first = self.plan_override
             if first is None:
-                first = decide(scn, self.state_now(), self.controller, self.P)
+                first = decide(self.state_for_controller(), self.controller, self.P)
             self.adopt(first, 0)
 
         m.measure(0, 0.0, self.res, self.tracks)
+        scripts, observe = self.scripts, self.observe
+        if observe is not None:
+            observe(0.0, self.res)
         step, get_collisions = libsumo.simulationStep, libsumo.simulation.getCollisions
         get_all, set_speed, measure = veh_api.getAllSubscriptionResults, veh_api.setSpeed, m.measure
         for k in range(1, self.k_end + 1):
@@ -222,8 +243,12 @@ class _Run:
                     tr.requested = True
                     self.pending.append(tr)
                     self.gate_at = next_gate(self.tracks)
+            if scripts:
+                scripts.before_step(veh_api, k, res)
             step()
             res = self.res = get_all()
+            if scripts:
+                scripts.after_step(veh_api, res)
             if self.pending:
                 for tr in self.pending:
                     if tr.id in res:
@@ -233,6 +258,8 @@ class _Run:
             if collisions:
                 m.collide(t, collisions, geo)
             measure(k, t, res, self.tracks)
+            if observe is not None:
+                observe(t, res)
             if monitor is not None and self.tracks:
                 why = monitor.watch(k, self.tracks, m, res)
                 if why is not None:
@@ -242,6 +269,6 @@ class _Run:
                 if r is None or m.lane_map[r[LANE]][0] != 0:
                     self.replan_at = None  # R is gone or on the mainline: nothing left to decide
                 else:
-                    self.adopt(decide(scn, self.state_now(), self.controller, self.P), k)
+                    self.adopt(decide(self.state_for_controller(), self.controller, self.P), k)
         m.finish()
         return result(scn, self.controller, self.path, m)

@@ -7,15 +7,14 @@ simulated; the field names the vehicle by index and id so the user can find it.
 from __future__ import annotations
 
 import json
-import math
-import numbers
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from scenarios.atomic import write_atomic
 from scenarios.errors import InputError
+from scenarios.scenario_actions import Action, parse_actions
+from scenarios.scenario_check import Checker, NonFinite, fmt, no_duplicate_keys, type_name
 from strategies.params import DEFAULT, OVERRIDABLE, TYPES, Params
 
 FORMAT = "mergeproof.scenario/1"
@@ -27,18 +26,21 @@ MAX_HORIZON = 3600.0
 
 # SPEC §4 key order; dumps() writes keys in exactly this order.
 TOP_KEYS = ("format", "name", "description", "horizon", "target", "params", "vehicles", "expect")
-VEHICLE_KEYS = ("id", "type", "lane", "x", "v")
+VEHICLE_KEYS = ("id", "type", "lane", "x", "v")  # required, in this order
+OPTIONAL_VEHICLE_KEYS = ("actions",)
 
 
 @dataclass(frozen=True)
 class ScenarioVehicle:
-    """One vehicle at t = 0; ``x`` is the front bumper (SPEC §1), ``v`` in m/s."""
+    """One vehicle at t = 0; ``x`` is the front bumper (SPEC §1), ``v`` in m/s;
+    ``actions`` its script (SPEC §4), empty for a vehicle that drives on its own."""
 
     id: str
     type: str
     lane: str
     x: float
     v: float
+    actions: tuple[Action, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,11 @@ class Scenario:
         """SPEC §1 parameters with this scenario's ``params`` overrides applied."""
         return DEFAULT.with_overrides(self.params)
 
+    @property
+    def scripted(self) -> frozenset[str]:
+        """Ids of the vehicles with ``actions``: outside every plan."""
+        return frozenset(veh.id for veh in self.vehicles if veh.actions)
+
     def vehicle(self, id: str) -> ScenarioVehicle:
         """The vehicle with this id; ``KeyError`` if there is none."""
         for veh in self.vehicles:
@@ -66,107 +73,16 @@ class Scenario:
         raise KeyError(id)
 
 
-class _NonFinite:
-    """Stands in for a ``NaN``/``Infinity`` JSON literal so the field it sits in can be named."""
-
-    def __init__(self, literal: str) -> None:
-        self.literal = literal
-
-    def __repr__(self) -> str:
-        return self.literal
-
-
-def _no_duplicate_keys(source: str) -> Callable[[list[tuple[str, Any]]], dict[str, Any]]:
-    def hook(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for key, value in pairs:
-            if key in out:
-                raise InputError(source, "<json>", f"duplicate key {json.dumps(key)}")
-            out[key] = value
-        return out
-
-    return hook
-
-
-def _type_name(value: object) -> str:
-    if isinstance(value, _NonFinite):
-        return value.literal
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, numbers.Real):
-        return "a number"
-    if isinstance(value, list | tuple):
-        return "a list"
-    if isinstance(value, dict):
-        return "an object"
-    return type(value).__name__
-
-
-def _quote(value: object) -> str:
-    return json.dumps(value) if isinstance(value, str) else repr(value)
-
-
-def _fmt(x: float) -> str:
-    return f"{x:.6g}"
-
-
-class _Checker:
-    """Validation state for one document: the source name for every error it raises."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, where: str, rule: str) -> InputError:
-        return InputError(self.source, where, rule)
-
-    def keys(self, obj: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
-        for key in obj:
-            if key not in allowed:
-                name = key if isinstance(key, str) and key.isidentifier() else _quote(key)
-                raise self.fail(f"{where}{name}", f"unknown key (allowed: {', '.join(allowed)})")
-
-    def string(self, value: object, where: str, *, empty_ok: bool = False) -> str:
-        if not isinstance(value, str):
-            raise self.fail(where, f"must be a string, not {_type_name(value)}")
-        if not empty_ok and not value:
-            raise self.fail(where, "must be a non-empty string")
-        return value
-
-    def number(self, value: object, where: str) -> float:
-        # bool is an int subclass in Python, but true is not a number in a scenario.
-        if isinstance(value, _NonFinite):
-            raise self.fail(where, f"must be a finite number, not {value.literal}")
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise self.fail(where, f"must be a number, not {_type_name(value)}")
-        try:
-            out = float(value)
-        except OverflowError:
-            out = math.inf
-        if not math.isfinite(out):
-            raise self.fail(where, f"must be a finite number, not {value!r}")
-        return out
-
-    def choice(self, value: object, options: tuple[str, ...], where: str) -> str:
-        if not isinstance(value, str) or value not in options:
-            shown = json.dumps(value) if isinstance(value, str) else _type_name(value)
-            raise self.fail(where, f"must be one of {', '.join(options)}, not {shown}")
-        return value
-
-
 def validate(obj: object, source: str) -> Scenario:
     """Check a parsed scenario document against SPEC §4 and return it as a ``Scenario``."""
-    chk = _Checker(source)
+    chk = Checker(source)
     if not isinstance(obj, dict):
-        raise chk.fail("<root>", f"must be a JSON object, not {_type_name(obj)}")
+        raise chk.fail("<root>", f"must be a JSON object, not {type_name(obj)}")
     chk.keys(obj, TOP_KEYS, "")
     if "format" not in obj:
         raise chk.fail("format", f'missing required field (must be "{FORMAT}")')
     if obj["format"] != FORMAT:
-        shown = json.dumps(obj["format"]) if isinstance(obj["format"], str) else _type_name(obj["format"])
+        shown = json.dumps(obj["format"]) if isinstance(obj["format"], str) else type_name(obj["format"])
         raise chk.fail("format", f'must be "{FORMAT}", not {shown}')
     if "name" not in obj:
         raise chk.fail("name", "missing required field")
@@ -177,36 +93,42 @@ def validate(obj: object, source: str) -> Scenario:
     if "horizon" in obj:
         horizon = chk.number(obj["horizon"], "horizon")
         if not 0 < horizon <= MAX_HORIZON:
-            raise chk.fail("horizon", f"must be > 0 and <= {_fmt(MAX_HORIZON)} s, not {_fmt(horizon)}")
+            raise chk.fail("horizon", f"must be > 0 and <= {fmt(MAX_HORIZON)} s, not {fmt(horizon)}")
 
     params = _params(chk, obj.get("params", {}))
     world = DEFAULT.with_overrides(params)
     if "vehicles" not in obj:
         raise chk.fail("vehicles", "missing required field")
-    vehicles = _vehicles(chk, obj["vehicles"], world)
+    vehicles = _vehicles(chk, obj["vehicles"], world, horizon)
     target = _target(chk, obj, vehicles)
+    for i, veh in enumerate(vehicles):
+        if veh.id == target and veh.actions:
+            raise chk.fail(
+                f"vehicles[{i}] (id {json.dumps(veh.id)}).actions",
+                "the target ramp vehicle (the one the controller plans for) may not be scripted",
+            )
     expect = _expect(chk, obj.get("expect", {}))
     return Scenario(name, description, horizon, target, params, vehicles, expect, source)
 
 
-def _params(chk: _Checker, raw: object) -> dict[str, float]:
+def _params(chk: Checker, raw: object) -> dict[str, float]:
     if not isinstance(raw, dict):
-        raise chk.fail("params", f"must be an object, not {_type_name(raw)}")
+        raise chk.fail("params", f"must be an object, not {type_name(raw)}")
     chk.keys(raw, OVERRIDABLE, "params.")
     out: dict[str, float] = {}
     for key, value in raw.items():
         num = chk.number(value, f"params.{key}")
         if num <= 0:
-            raise chk.fail(f"params.{key}", f"must be a positive number, not {_fmt(num)}")
+            raise chk.fail(f"params.{key}", f"must be a positive number, not {fmt(num)}")
         out[key] = num
     world = DEFAULT.with_overrides(out)
     # Overrides that contradict each other describe no network the controller can run on.
     if world.v_min > world.v_max:
-        raise chk.fail("params.v_min", f"must not exceed v_max ({_fmt(float(world.v_max))} m/s)")
+        raise chk.fail("params.v_min", f"must not exceed v_max ({fmt(float(world.v_max))} m/s)")
     if world.v_ramp > world.v_max:
-        raise chk.fail("params.v_ramp", f"must not exceed v_max ({_fmt(float(world.v_max))} m/s)")
+        raise chk.fail("params.v_ramp", f"must not exceed v_max ({fmt(float(world.v_max))} m/s)")
     if world.L_b > world.main_end:
-        raise chk.fail("params.L_b", f"must not exceed the mainline end x = {_fmt(float(world.main_end))}")
+        raise chk.fail("params.L_b", f"must not exceed the mainline end x = {fmt(float(world.main_end))}")
     return out
 
 
@@ -216,9 +138,9 @@ def _lane_extent(world: Params, lane: str) -> tuple[float, float]:
     return float(world.main_start), float(world.main_end)
 
 
-def _vehicles(chk: _Checker, raw: object, world: Params) -> tuple[ScenarioVehicle, ...]:
+def _vehicles(chk: Checker, raw: object, world: Params, horizon: float) -> tuple[ScenarioVehicle, ...]:
     if not isinstance(raw, list):
-        raise chk.fail("vehicles", f"must be a list, not {_type_name(raw)}")
+        raise chk.fail("vehicles", f"must be a list, not {type_name(raw)}")
     if not raw:
         raise chk.fail("vehicles", "must hold at least one vehicle")
     v_max = float(world.v_max)
@@ -227,7 +149,7 @@ def _vehicles(chk: _Checker, raw: object, world: Params) -> tuple[ScenarioVehicl
     for i, item in enumerate(raw):
         here = f"vehicles[{i}]"
         if not isinstance(item, dict):
-            raise chk.fail(here, f"must be an object, not {_type_name(item)}")
+            raise chk.fail(here, f"must be an object, not {type_name(item)}")
         if "id" not in item:
             raise chk.fail(f"{here}.id", "missing required field")
         vid = chk.string(item["id"], f"{here}.id")
@@ -235,7 +157,7 @@ def _vehicles(chk: _Checker, raw: object, world: Params) -> tuple[ScenarioVehicl
         if vid in seen:
             raise chk.fail(f"{here}.id", f"duplicate id (also vehicles[{seen[vid]}])")
         seen[vid] = i
-        chk.keys(item, VEHICLE_KEYS, f"{here}.")
+        chk.keys(item, VEHICLE_KEYS + OPTIONAL_VEHICLE_KEYS, f"{here}.")
         for key in VEHICLE_KEYS:
             if key not in item:
                 raise chk.fail(f"{here}.{key}", "missing required field")
@@ -246,9 +168,9 @@ def _vehicles(chk: _Checker, raw: object, world: Params) -> tuple[ScenarioVehicl
         x = chk.number(item["x"], f"{here}.x")
         v = chk.number(item["v"], f"{here}.v")
         if not 0 <= v <= v_max:
-            rule = f"must be in [0, v_max = {_fmt(v_max)}] m/s, not {_fmt(v)}"
+            rule = f"must be in [0, v_max = {fmt(v_max)}] m/s, not {fmt(v)}"
             if v > v_max and v * 10 / 36 <= v_max:
-                rule += f" (speeds are m/s; {_fmt(v)} looks like km/h)"
+                rule += f" (speeds are m/s; {fmt(v)} looks like km/h)"
             raise chk.fail(f"{here}.v", rule)
         start, end = _lane_extent(world, lane)
         length = float(TYPES[vtype].length)
@@ -256,15 +178,18 @@ def _vehicles(chk: _Checker, raw: object, world: Params) -> tuple[ScenarioVehicl
         if not (x - length >= start and x <= end):
             raise chk.fail(
                 f"{here}.x",
-                f"outside lane {lane}: the {vtype} body [x - {_fmt(length)}, x] must lie in "
-                f"[{_fmt(start)}, {_fmt(end)}], so x in [{_fmt(start + length)}, {_fmt(end)}], not {_fmt(x)}",
+                f"outside lane {lane}: the {vtype} body [x - {fmt(length)}, x] must lie in "
+                f"[{fmt(start)}, {fmt(end)}], so x in [{fmt(start + length)}, {fmt(end)}], not {fmt(x)}",
             )
-        out.append(ScenarioVehicle(vid, vtype, lane, x, v))
+        actions: tuple[Action, ...] = ()
+        if "actions" in item:
+            actions = parse_actions(chk, item["actions"], here, vtype, lane, world, horizon)
+        out.append(ScenarioVehicle(vid, vtype, lane, x, v, actions))
     _no_overlap(chk, out)
     return tuple(out)
 
 
-def _no_overlap(chk: _Checker, vehicles: list[ScenarioVehicle]) -> None:
+def _no_overlap(chk: Checker, vehicles: list[ScenarioVehicle]) -> None:
     # Sorted by front bumper, any overlap implies one between neighbours, so checking
     # neighbours suffices. Touching bodies (gap exactly 0) are allowed.
     index = {veh.id: i for i, veh in enumerate(vehicles)}
@@ -277,11 +202,11 @@ def _no_overlap(chk: _Checker, vehicles: list[ScenarioVehicle]) -> None:
                 raise chk.fail(
                     f"vehicles[{i}] (id {json.dumps(follower.id)}).x",
                     f"overlaps vehicle {json.dumps(leader.id)} in lane {lane}: front bumper at "
-                    f"{_fmt(follower.x)} is past its rear bumper at {_fmt(rear)}",
+                    f"{fmt(follower.x)} is past its rear bumper at {fmt(rear)}",
                 )
 
 
-def _target(chk: _Checker, obj: dict[str, Any], vehicles: tuple[ScenarioVehicle, ...]) -> str:
+def _target(chk: Checker, obj: dict[str, Any], vehicles: tuple[ScenarioVehicle, ...]) -> str:
     ramp = [veh for veh in vehicles if veh.lane == "ramp"]
     if "target" not in obj:
         if not ramp:
@@ -296,9 +221,9 @@ def _target(chk: _Checker, obj: dict[str, Any], vehicles: tuple[ScenarioVehicle,
     return target
 
 
-def _expect(chk: _Checker, raw: object) -> dict[str, str]:
+def _expect(chk: Checker, raw: object) -> dict[str, str]:
     if not isinstance(raw, dict):
-        raise chk.fail("expect", f"must be an object, not {_type_name(raw)}")
+        raise chk.fail("expect", f"must be an object, not {type_name(raw)}")
     chk.keys(raw, CONTROLLERS, "expect.")
     return {key: chk.choice(value, VERDICTS, f"expect.{key}") for key, value in raw.items()}
 
@@ -306,7 +231,7 @@ def _expect(chk: _Checker, raw: object) -> dict[str, str]:
 def loads(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario JSON text; ``source`` names it in errors."""
     try:
-        obj = json.loads(text, parse_constant=_NonFinite, object_pairs_hook=_no_duplicate_keys(source))
+        obj = json.loads(text, parse_constant=NonFinite, object_pairs_hook=no_duplicate_keys(source))
     except json.JSONDecodeError as exc:
         raise InputError(source, "<json>", f"{exc.msg} (line {exc.lineno}, column {exc.colno})") from None
     except RecursionError:
@@ -330,6 +255,14 @@ def _line(obj: object) -> str:
     return json.dumps(obj, separators=(", ", ": "))
 
 
+def _vehicle_json(veh: ScenarioVehicle) -> dict[str, Any]:
+    out: dict[str, Any] = {"id": veh.id, "type": veh.type, "lane": veh.lane, "x": float(veh.x),
+                           "v": float(veh.v)}
+    if veh.actions:  # written only when there is a script: files without one keep their bytes
+        out["actions"] = [a.to_json() for a in veh.actions]
+    return out
+
+
 def dumps(scn: Scenario) -> str:
     """Deterministic JSON text: SPEC §4 key order, 2-space indent, one vehicle per line.
 
@@ -347,10 +280,7 @@ def dumps(scn: Scenario) -> str:
     lines = ["{"]
     lines += [f"  {json.dumps(k)}: {_line(v)}," for k, v in head.items()]
     lines.append('  "vehicles": [')
-    rows = [
-        _line({"id": veh.id, "type": veh.type, "lane": veh.lane, "x": float(veh.x), "v": float(veh.v)})
-        for veh in scn.vehicles
-    ]
+    rows = [_line(_vehicle_json(veh)) for veh in scn.vehicles]
     lines += [f"    {row}," for row in rows[:-1]] + [f"    {row}" for row in rows[-1:]]
     lines.append("  ],")
     lines.append(f'  "expect": {_line(dict(scn.expect))}')
@@ -364,6 +294,7 @@ def save(scn: Scenario, path: str | Path) -> None:
 
 
 __all__ = [
+    "Action",
     "CONTROLLERS",
     "FORMAT",
     "LANES",

@@ -11,6 +11,7 @@ from scenarios.replay import Replayer, replay_files
 from scenarios.scenario import Scenario, validate
 from strategies.kinematics import Trajectory
 from strategies.plan import Plan, VehiclePlan
+from strategies.state import MergeState
 
 pytestmark = pytest.mark.sumo
 
@@ -156,8 +157,8 @@ def test_fallback_replans_every_second(rp: Replayer, monkeypatch: pytest.MonkeyP
 
     calls: list[float] = []
 
-    def fake(scn: Scenario, vehicles: list, controller: str, P: Any) -> Plan:
-        R = next(v for v in vehicles if v.id == "R")
+    def fake(state: MergeState, controller: str, P: Any) -> Plan:
+        R = state.R
         calls.append(R.x)
         hold = VehiclePlan("R", "CAV", "ramp", Trajectory(R.x, R.v, ((0.0, 0.0),)))
         if len(calls) < 3:
