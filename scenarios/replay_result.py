@@ -24,8 +24,13 @@ def verdict(m: Metrics) -> str:
     return "safe"
 
 
-def result(scn: Scenario, controller: str, path: list[str], m: Metrics) -> dict[str, Any]:
-    """The ``mergeproof.replay/1`` object of a finished run (``m.finish()`` called)."""
+def result(
+    scn: Scenario, controller: str, path: list[str], m: Metrics,
+    decisions: list[dict[str, Any]], shield: list[dict[str, Any]],
+) -> dict[str, Any]:
+    """The ``mergeproof.replay/1`` object of a finished run (``m.finish()`` called):
+    ``decisions`` every decision the controller took, ``shield`` every intervention of
+    the runtime monitor, each in order (SPEC §5)."""
     import libsumo
 
     if m.min_gap is None:
@@ -51,4 +56,6 @@ def result(scn: Scenario, controller: str, path: list[str], m: Metrics) -> dict[
             for vid, (tb, d) in sorted(m.braking.items(), key=lambda kv: (kv[1][0], kv[0]))
         ],
         "plan_divergence_m": rounded(m.divergence),
+        "decisions": decisions,
+        "shield": shield,
     }

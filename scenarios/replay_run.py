@@ -12,7 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 from scenarios.network import Geometry, build_network, geometry
-from scenarios.replay_metrics import Metrics
+from scenarios.replay_metrics import Metrics, rounded
 from scenarios.replay_monitor import Intervention, Monitor
 from scenarios.replay_result import result
 from scenarios.replay_script import Scripts
@@ -34,6 +34,7 @@ from scenarios.replay_sumo import (
 from scenarios.replay_tracks import EPS_T, NEVER, Track, complete_lane_change, next_gate, tracks
 from scenarios.scenario import Scenario
 from strategies.arith import FLOAT
+from strategies.domain import in_domain
 from strategies.params import Params
 from strategies.plan import LANES, Plan
 from strategies.state import MergeState, Vehicle
@@ -123,7 +124,9 @@ class _Run:
         self.k_end = round(scn.horizon / self.dt)
         self.res: Results = {}
         self.path: list[str] = []
-        self.decisions: list[tuple[str, ...]] = []
+        self.named: list[tuple[str, ...]] = []  # what ``path`` names, once per run of equal ones
+        self.taken: list[dict[str, Any]] = []  # SPEC §5 ``decisions``: every decision, in order
+        self.shield: list[dict[str, Any]] = []  # SPEC §5 ``shield``: every intervention, in order
         self.tracks: dict[str, Track] = {}
         self.replan_at: float | None = None
         self.pending: list[Track] = []  # lane changes requested, not yet confirmed
@@ -154,8 +157,8 @@ class _Run:
         """Put ``plan``, decided at step ``k``, in force."""
         veh_api, target = self.veh_api, self.scn.target
         # Consecutive identical decisions (repeated fallbacks) are named once.
-        if not self.decisions or self.decisions[-1] != plan.path:
-            self.decisions.append(plan.path)
+        if not self.named or self.named[-1] != plan.path:
+            self.named.append(plan.path)
             self.path.extend(plan.path)
         t = k * self.dt
         new = tracks(plan, t, self.v_max, (k, self.k_end, self.dt))
@@ -180,13 +183,26 @@ class _Run:
             veh_api.setLaneChangeMode(target, LC_MODE_PLAN if fallback else LC_MODE_DEFAULT)
         self.replan_at = t + REPLAN_PERIOD if fallback and self.plan_override is None else None
 
-    def abort(self, k: int, why: Intervention) -> None:
-        """The plan's assumption failed (Ref-12, ``why``): its vehicles go back to their
-        own driving before anything else of it is carried out; R does not merge on it
-        and is asked again (counted as a fallback)."""
+    def decide_now(self, k: int) -> Plan:
+        """The controller's decision on the state at step ``k`` (``plan_override`` at
+        k = 0 stands in for it), logged with whether that state is in the proofs' domain."""
+        state = self.state_for_controller()
+        if k == 0 and self.plan_override is not None:
+            plan = self.plan_override
+        else:
+            plan = decide(state, self.controller, self.P)
+        self.taken.append({"t": rounded(k * self.dt), "vehicle": self.scn.target, "path": list(plan.path),
+                           "in_domain": in_domain(state, self.P)})
+        return plan
+
+    def abort(self, k: int, t: float, why: Intervention) -> None:
+        """The plan's assumption failed (Ref-12, ``why``, seen in the state at ``t``): its
+        vehicles go back to their own driving before anything else of it is carried out;
+        R does not merge on it and is asked again (counted as a fallback)."""
+        self.shield.append({"t": rounded(t), "vehicle": why.vehicle, "reason": why.reason})
         self.release(set(self.tracks))
         self.tracks, self.pending, self.k_release, self.gate_at = {}, [], self.k_end + 1, NEVER
-        self.decisions.append(("fallback",))
+        self.named.append(("fallback",))
         self.path.append("fallback")
         r = self.res.get(self.scn.target)
         if r is not None and self.m.lane_map[r[LANE]][0] == 0:
@@ -206,10 +222,7 @@ class _Run:
         self.res = veh_api.getAllSubscriptionResults()
         check_insertion(scn, geo, self.res)
         if self.controller != "none":
-            first = self.plan_override
-            if first is None:
-                first = decide(self.state_for_controller(), self.controller, self.P)
-            self.adopt(first, 0)
+            self.adopt(self.decide_now(0), 0)
 
         m.measure(0, 0.0, self.res, self.tracks)
         scripts, observe = self.scripts, self.observe
@@ -226,7 +239,7 @@ class _Run:
             if monitor is not None and self.tracks and k >= self.gate_at:
                 why = monitor.gate(k, self.tracks, m, res)
                 if why is not None:
-                    self.abort(k, why)
+                    self.abort(k, (k - 1) * dt, why)  # read in the state of the step before
             for tr in self.tracks.values():
                 # A commanded speed persists in SUMO, so an unchanged one (constant
                 # pieces) is not sent again.
@@ -263,12 +276,12 @@ class _Run:
             if monitor is not None and self.tracks:
                 why = monitor.watch(k, self.tracks, m, res)
                 if why is not None:
-                    self.abort(k, why)
+                    self.abort(k, t, why)
             if self.replan_at is not None and t + EPS_T >= self.replan_at:
                 r = res.get(scn.target)
                 if r is None or m.lane_map[r[LANE]][0] != 0:
                     self.replan_at = None  # R is gone or on the mainline: nothing left to decide
                 else:
-                    self.adopt(decide(self.state_for_controller(), self.controller, self.P), k)
+                    self.adopt(self.decide_now(k), k)
         m.finish()
-        return result(scn, self.controller, self.path, m)
+        return result(scn, self.controller, self.path, m, self.taken, self.shield)

@@ -1,0 +1,120 @@
+"""SPEC §5 ``decisions`` and ``shield`` of a replay result, in real libsumo replays."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from scenarios.replay import Replayer
+from scenarios.scenario import Scenario, validate
+from strategies.domain import in_domain
+from strategies.state import MergeState
+
+pytestmark = pytest.mark.sumo
+
+CORPUS = Path(__file__).resolve().parents[1] / "scenarios" / "corpus"
+
+
+def braking_leader() -> Scenario:
+    """lc-direct-gap-lead-accel with p's leader pm1 (in no plan) braking at -4.5 m/s² for
+    4 s from t = 1 s: an assumption of the proofs (traffic outside the plan keeps its
+    speed) fails, written down as a script."""
+    doc = json.loads((CORPUS / "lc-direct-gap-lead-accel.json").read_text())
+    for v in doc["vehicles"]:
+        if v["id"] == "pm1":
+            v["actions"] = [{"t": 1.0, "accel": -4.5, "for": 4.0}]
+    return validate(doc, "<braking-leader>")
+
+
+@pytest.fixture(scope="module")
+def rp():
+    with Replayer() as r:
+        yield r
+
+
+def run_spied(rp: Replayer, scn: Scenario, controller: str,
+              monkeypatch: pytest.MonkeyPatch) -> tuple[dict[str, Any], list[MergeState]]:
+    """The replay and every state the controller was handed."""
+    import scenarios.replay_run as replay_run
+
+    real, states = replay_run.decide, []
+
+    def spy(state: MergeState, ctl: str, P: Any) -> Any:
+        states.append(state)
+        return real(state, ctl, P)
+
+    monkeypatch.setattr(replay_run, "decide", spy)
+    return rp.run(scn, controller), states
+
+
+def test_monitor_intervention_on_a_scripted_braking_leader(
+    rp: Replayer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scn = braking_leader()
+    res, states = run_spied(rp, scn, "reference", monkeypatch)
+    # The runtime monitor hands the plan back once: p can no longer follow pm1.
+    assert res["shield"] == [{"t": 4.4, "vehicle": "p", "reason": "unsafe_leader"}]
+    decisions = res["decisions"]
+    first = {"t": 0.0, "vehicle": "R", "path": ["lc.direct", "gap.lead_accel"], "in_domain": True}
+    assert decisions[0] == first
+    # R is asked again one second after the hand-back, then every second while it falls back.
+    assert decisions[1]["t"] == pytest.approx(4.4 + 1.0) and decisions[1]["path"] == ["fallback"]
+    assert [d["t"] for d in decisions] == sorted({d["t"] for d in decisions})
+    assert all(d["vehicle"] == "R" for d in decisions)
+    assert decisions[-1]["path"] == ["lc.direct", "gap.no_leader"] == res["path"][-2:]
+    # in_domain is strategies.domain.in_domain of the very state handed to the controller.
+    assert len(states) == len(decisions)
+    assert [d["in_domain"] for d in decisions] == [in_domain(s, scn.world()) for s in states]
+    assert all(s.fixed == frozenset({"pm1"}) for s in states)
+    assert res["verdict"] == "safe" and res["collisions"] == []
+
+
+def test_paper_follows_blind_and_collides(rp: Replayer) -> None:
+    res = rp.run(braking_leader(), "paper")
+    assert res["shield"] == []
+    only = {"t": 0.0, "vehicle": "R", "path": ["lc.direct", "gap.ok"], "in_domain": True}
+    assert res["decisions"] == [only]
+    assert {"collider": "p", "victim": "pm1"}.items() <= res["collisions"][0].items()
+
+
+def test_no_controller_no_decisions(rp: Replayer) -> None:
+    res = rp.run(braking_leader(), "none")
+    assert res["decisions"] == [] and res["shield"] == []
+
+
+def veh(id: str, lane: str, x: float, v: float, type: str = "CAV") -> dict[str, Any]:
+    return {"id": id, "type": type, "lane": lane, "x": x, "v": v}
+
+
+def built(name: str, vehicles: list[dict[str, Any]]) -> Scenario:
+    return validate({"format": "mergeproof.scenario/1", "name": name, "horizon": 40.0, "target": "R",
+                     "vehicles": vehicles}, f"<{name}>")
+
+
+def test_gate_intervention_names_the_changer(rp: Replayer, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The lane-change gate's scenario of test_replay_engine: pm1's planned change to the
+    inner lane (due at 14.7 s) is not made, read in the state one step before."""
+    scn = built("intruder", [veh("qp1", "inner", -699.0, 17.0), veh("pm1", "outer", -280.8975, 19.125),
+                             veh("p", "outer", -287.3, 17.0), veh("pp1", "outer", -385.0, 25.5),
+                             veh("R", "ramp", -143.0, 11.0, "CAT")])
+    res, states = run_spied(rp, scn, "reference", monkeypatch)
+    assert res["shield"] == [{"t": 14.6, "vehicle": "pm1", "reason": "blocked_change"}]
+    assert res["decisions"][0]["path"] == ["lc.direct", "gap.no_leader"]
+    assert res["decisions"][1]["t"] == pytest.approx(15.7)  # re-asked REPLAN_PERIOD after step 14.7
+    assert [d["in_domain"] for d in res["decisions"]] == [in_domain(s, scn.world()) for s in states]
+    assert all(s.fixed == frozenset() for s in states)
+
+
+def test_override_counts_as_the_first_decision(rp: Replayer) -> None:
+    from strategies.kinematics import Trajectory
+    from strategies.plan import Plan, VehiclePlan
+
+    scn = built("override", [veh("R", "ramp", 20.0, 20.0, "CAT")])
+    merge = VehiclePlan("R", "CAT", "ramp", Trajectory(20.0, 20.0, ((0.0, 0.0),)), 1.25, "outer")
+    res = rp.run(scn, "reference", plan_override=Plan("test", ("test",), True, (merge,)))
+    (d,) = res["decisions"]
+    assert d["t"] == 0.0 and d["path"] == ["test"] and d["vehicle"] == "R"
+    assert res["shield"] == []  # the monitor leaves an override alone
