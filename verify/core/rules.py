@@ -1,0 +1,216 @@
+"""The proof rules: the only code that turns solver answers into statuses (trusted core).
+
+SPEC §3: ``proved`` only when z3 answered unsat; a model becomes a ``counterexample``
+only after ``verify.recheck`` reproduced the violation by exact evaluation of the
+controller's own code at a state inside the domain; anything else is ``unknown``.
+
+Everything here is a rule that can *refuse*.  Which queries are asked, in what order,
+on which slice and with what resource limit is chosen by ``verify.search``
+(heuristics); those choices can only make a proof fail, because every query they
+hand in is checked here first:
+
+* ``answer`` — z3's answer as a word; only ``z3.unsat`` becomes "unsat";
+* ``Facts.refute`` — a query's hypotheses must be formulas of the path itself
+  (its guards, the definitions of its fresh variables, its ``defined`` side
+  conditions), so that dropping some of them — slicing — only ever weakens it;
+* ``full`` — the whole path condition; on the unconditional fallback path (explored
+  over the whole domain) a model must also fail one of the checks leading there;
+* ``closed_form`` — the closed-form proof of a gap, with its premise asserted;
+* ``finish`` — the status of one obligation instance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Protocol
+
+import z3
+
+from strategies.arith import ExactArith
+from strategies.kinematics import Piece, common, gap_ge
+from strategies.params import Params
+from strategies.plan import Plan
+from strategies.safety import check_spacing
+from strategies.safety import occupancy as safety_occupancy
+
+from .. import recheck
+from ..domain import Domain, Shape
+from ..domain import conditions as domain_conditions
+from ..symbolic import PathResult, SymArith
+
+
+@dataclass
+class Finding:
+    """The outcome of one obligation instance on one explored path."""
+
+    obligation: str
+    path: tuple[str, ...]
+    shape: Shape
+    detail: str
+    status: str  # proved | counterexample | unknown
+    seconds: float
+    values: dict[str, Fraction] | None = None  # the state of a counterexample / witness
+    margin: float | None = None
+    note: str = ""
+
+
+class Checker(Protocol):
+    """What the rules need of a solver (``verify.search.Solver``)."""
+
+    def check(self, fs: list[z3.BoolRef], short: bool = False, ms: int | None = None
+              ) -> tuple[str, z3.ModelRef | None]: ...
+
+
+class Slices(Protocol):
+    """Subsets of a path's hypotheses (``verify.search.Slicer``); ``Facts`` checks them."""
+
+    def axioms_for(self, fs: list[z3.BoolRef]) -> list[z3.BoolRef]: ...
+    def guards(self, labels: set[str]) -> list[z3.BoolRef]: ...
+    def case_guards(self) -> list[z3.BoolRef]: ...
+
+
+def answer(r: z3.CheckSatResult) -> str:
+    """z3's answer as a word: "unsat" for unsat and for nothing else."""
+    if r == z3.unsat:
+        return "unsat"
+    return "sat" if r == z3.sat else "unknown"
+
+
+def ask(domain: list[z3.BoolRef], fs: list[z3.BoolRef], rlimit: int, timeout_ms: int, seed: int = 0
+        ) -> tuple[str, z3.ModelRef | None]:
+    """One z3 query over the domain: a fresh, non-incremental solver (z3's incremental
+    mode turns off the nlsat pipeline, up to 300x slower on these queries) within a
+    resource limit (deterministic, unlike wall-clock time, which is only a guard)."""
+    s = z3.SolverFor("QF_NRA")
+    s.set("rlimit", rlimit)
+    s.set("timeout", timeout_ms)
+    s.set("random_seed", seed)
+    s.add(*domain)
+    s.add(*fs)
+    r = answer(s.check())
+    return r, (s.model() if r == "sat" else None)
+
+
+class Facts:
+    """The formulas a query on one path may assume: its guards, the definitions of its
+    fresh variables, its ``defined`` side conditions (proved as obligations of their
+    own) and the definitions of the obligation's own fresh variables (``extra``)."""
+
+    def __init__(self, pr: PathResult, extra: list[z3.BoolRef]) -> None:
+        self.ids = frozenset(f.get_id() for f in [*pr.axioms, *pr.guards, *(sc.cond for sc in pr.side)])
+        self.extra = extra  # read at each query: it may grow while obligations are built
+
+    def admits(self, hyps: Iterable[z3.BoolRef]) -> bool:
+        extra = {f.get_id() for f in self.extra}
+        return all(h.get_id() in self.ids or h.get_id() in extra for h in hyps)
+
+    def refute(self, checker: Checker, hyps: list[z3.BoolRef], goal: list[z3.BoolRef],
+               short: bool = False, ms: int | None = None) -> str:
+        """Is ``goal`` (a violation) impossible under ``hyps``?  Only hypotheses of the
+        path count — anything else could make the query unsat for the wrong reason —
+        and only "unsat" is a refutation; a model of a slice is never a counterexample."""
+        if not self.admits(hyps):
+            return "unknown"
+        return checker.check(hyps + goal, short=short, ms=ms)[0]
+
+
+def full(checker: Checker, pr: PathResult, facts: Facts, hyps: list[z3.BoolRef], goal: list[z3.BoolRef],
+         guards: list[z3.BoolRef] | None = None, ms: int | None = None) -> tuple[str, z3.ModelRef | None]:
+    """``goal`` under the path condition (``guards``, default the whole path's) and
+    ``hyps``.  On the unconditional fallback path a model must also be a state that
+    falls back: one of the checks on the way (``exits``) fails; unsat under every exit
+    is unsat."""
+    guards = pr.guards if guards is None else guards
+    if not facts.admits(hyps + guards):
+        return "unknown", None
+    fs = hyps + goal
+    r, m = checker.check(pr.axioms + guards + fs, ms=ms)
+    exits = pr.extra.get("exits")
+    if r != "sat" or not exits:
+        return r, m
+    worst = "unsat"
+    for e in exits:
+        r, m = checker.check(pr.axioms + guards + fs + list(e.axioms) + list(e.pc) + [z3.Not(e.cond)], ms=ms)
+        if r == "sat":
+            return r, m
+        if r == "unknown":
+            worst = r
+    return worst, None
+
+
+def premise(sar: SymArith, P: Params) -> bool:
+    """The closed form proves gap ≥ ``check_spacing``; that reads as gap ≥ S_safe only if
+    the spacing is at least S_safe — asked of the very term the rule uses."""
+    return z3.is_true(z3.simplify(check_spacing(sar, P) >= sar.num(P.S_safe)))
+
+
+def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan: Plan, lane: str,
+                ordered: tuple[str, str], pl: Piece, pf: Piece, where: list[z3.BoolRef], t: z3.ArithRef,
+                hint: set[str], sar: SymArith, P: Params) -> tuple[str, None]:
+    """When ∃t is too hard: the same fact in closed form (SPEC §3 allows either).
+
+    On one piece pair the gap from the planned follower to its planned leader is one
+    quadratic, so ``gap_ge`` (endpoints and vertex) decides it on an interval.  It is
+    asked on the interval and at the spacing reference's own check uses for this pair
+    (built by the same functions, so z3 sees the same terms as in the guard), and a
+    second query shows that every t of the obligation on this piece pair (``where``)
+    lies in that interval.
+    Both unsat and the spacing ≥ S_safe: proved.  Never a counterexample — a
+    closed-form model is no t at which the obligation fails — so anything else is unknown.
+    """
+    if not premise(sar, P):
+        return "unknown", None
+    lead, follow = ordered
+    oa, ob = safety_occupancy(sar, P, plan, lead, lane), safety_occupancy(sar, P, plan, follow, lane)
+    if oa is None or ob is None:
+        return "unknown", None
+    c0, c1 = common(sar, *common(sar, pl.t0, pl.t1, pf.t0, pf.t1), *common(sar, *oa, *ob))
+    # At the check's own spacing, so that z3 meets the very atoms of the guard.
+    ok = gap_ge(sar, pl, pf, sar.num(P.types[plan.vehicle(lead).vtype].length), c0, c1, check_spacing(sar, P))
+    empty = c1 < c0 if c1 is not None else z3.BoolVal(False)
+    outside = z3.Or(t < c0, t > c1) if c1 is not None else t < c0
+    g = sl.guards(hint)
+    for goal, bare in (([z3.Not(z3.Or(empty, ok))], False), (where + [outside], True)):
+        core = sar.axioms + goal
+        # Quick tries only: with the guard's own terms this is easy when it works at all.
+        # The interval containment is order reasoning over the same terms: first without
+        # any definitions at all (fewer hypotheses, so its unsat is as final).
+        tries = ([([], 500, False)] if bare else []) + [(g, 500, True), (sl.case_guards() + g, 1_000, True)]
+        if not any(facts.refute(checker, (sl.axioms_for(core + gs) if ax else []) + gs + sar.axioms, goal,
+                                ms=ms) == "unsat" for gs, ms, ax in tries):
+            return "unknown", None
+    return "unsat", None
+
+
+def in_domain(shape: Shape, dom: Domain, P: Params, values: dict[str, Fraction]) -> bool:
+    """A candidate state must satisfy the domain exactly (its own conditions, over
+    exact rationals): a perturbed rounding of a model may have left it."""
+    ar = ExactArith()
+    return all(domain_conditions(ar, recheck.neighbourhood(shape, values, ar), dom, P))
+
+
+def finish(controller: str, shape: Shape, dom: Domain, P: Params, path: tuple[str, ...], obligation: str,
+           detail: str, r: str, m: z3.ModelRef | None, states: Iterable[dict[str, Fraction]], secs: float
+           ) -> Finding:
+    """The status of one obligation instance from the answer ``r`` of its refutation:
+    "unsat" is ``proved``; a model is a ``counterexample`` only at one of its candidate
+    ``states`` that lies in the domain and that ``recheck.violation`` confirms; the
+    rest is ``unknown``."""
+    if r == "unsat":
+        return Finding(obligation, path, shape, detail, "proved", secs)
+    if r != "sat" or m is None:
+        return Finding(obligation, path, shape, detail, "unknown", secs, note="solver gave up (timeout)")
+    first = None
+    for values in states:
+        if not in_domain(shape, dom, P, values):
+            continue
+        verdict = recheck.violation(controller, shape, values, dom, P, path, obligation, detail)
+        if verdict.confirmed:
+            return Finding(obligation, path, shape, detail, "counterexample", secs, values, verdict.margin,
+                           verdict.note)
+        first = first or verdict
+    note = first.note if first else "no candidate state inside the domain"
+    return Finding(obligation, path, shape, detail, "unknown", secs, None, None,
+                   f"model not confirmed by exact re-check: {note}")
