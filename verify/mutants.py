@@ -1,174 +1,39 @@
-"""Seeded mutants of the ``reference`` controller, made by AST mutation of its source.
+"""Seeded mutants of ``reference`` and of the verifier, made by AST mutation of the source.
 
-A mutant is a name, the shapes on which its mutated code is reached, and one or more
-``Edit``s: an operator applied to the k-th matching site of one function of
-``strategies/cases.py``, ``strategies/safety.py`` or ``strategies/controllers.py``.
-``applied(m)`` parses the module's source, mutates the function's syntax tree,
-compiles the whole mutated module into a fresh ``types.ModuleType`` and, for the
-duration of the ``with`` block, gives the *original* function object the mutated
-code object (``__code__``).  Every reference to that function — ``verify.engine``'s
-``decide_or_fallback``, ``verify.recheck``'s ``plan_for`` / ``conditions``, methods of
-``Ctx`` — then runs the mutant, so the symbolic exploration and the exact re-check
-of a counterexample agree; the original code is restored on exit.  The proof runs
-in this process (``workers=1``): spawned workers would import the original code.
+A mutant is a name, one or more ``Edit``s (``verify.mutation``: an operator at the
+k-th matching site of one function of any module of ``strategies`` or ``verify``)
+and what kills it.  ``applied(m)`` runs the mutated code in this process for the
+duration of a ``with`` block: every reference to the mutated function — the
+symbolic exploration of ``verify.engine``, the exact re-check of ``verify.recheck``,
+methods of ``Ctx`` — then runs the mutant, so the proof and the re-check of a
+counterexample agree; the original code is restored on exit.  The proof runs in this
+process (``workers=1``): spawned workers would import the original code.
 
-Each mutated site is wrapped in ``__mutant_hit__(…)`` (a counter put in the module's
-globals while the mutant is applied), so a surviving mutant can be told apart from a
-mutant whose code the chosen shapes never reach.
+Two kinds:
 
-A mutant is *killed* when ``prove("reference", shape_list=its shapes)`` reports any
-obligation not ``proved`` (counterexample or unknown; both are counted).
+* **controller mutants** (``shapes`` set) — a fault of ``reference``.  Killed when
+  ``prove("reference", shape_list=its shapes)`` reports any obligation not ``proved``
+  (counterexample or unknown; both are counted): ``run``, ``benchmarks/mutants.py``.
+* **verifier mutants** (``tests`` set) — a fault of the proof machinery itself (a rule
+  of ``verify.core.rules``, the re-check, an obligation, the plan check's interval
+  test, the domain).  A proof of ``reference`` cannot see them (it may only get
+  *easier*), so they are killed by the say-no tests named in ``tests`` (functions of
+  ``tests/test_core_rules.py`` and ``tests/test_core_obligations.py``): at least one
+  of them must fail with the mutant applied (``tests/test_core_mutants.py``, in the
+  default run).
 """
 
 from __future__ import annotations
 
-import ast
-import importlib
-import inspect
 import time
-import types
-from collections import Counter
-from collections.abc import Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass, field
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
 
-HIT = "__mutant_hit__"
-MODULES = ("strategies.cases", "strategies.safety", "strategies.controllers")
+from .mutation import HIT, Edit, Hits, mutated_source
+from .mutation import applied as applied_edits
 
-
-# --------------------------------------------------------------------------------------
-# Operators.  Each edits the k-th (0-based) matching site of one function.
-
-
-@dataclass(frozen=True)
-class Edit:
-    """``op`` at the ``k``-th site of ``module.function`` (``Class.method`` for methods).
-
-    ops: ``flip`` (``.lt`` <-> ``.le``), ``swap`` (swap the two arguments of ``.lt``/``.le``),
-    ``keep0``/``keep1`` (``.max``/``.min`` call -> its first / second argument),
-    ``drop`` (the statement whose source starts with ``old`` -> nothing),
-    ``sub`` (the expression whose source is exactly ``old`` -> ``new``).
-    """
-
-    module: str
-    function: str
-    op: str
-    k: int = 0
-    old: str = ""
-    new: str = ""
-
-
-def _hit(node: ast.expr) -> ast.expr:
-    return ast.Call(ast.Name(HIT, ast.Load()), [node], [])
-
-
-class _Mutator(ast.NodeTransformer):
-    """Post-order walk: sites are counted in source order of their last token."""
-
-    def __init__(self, e: Edit) -> None:
-        self.e = e
-        self.seen = 0
-        self.done = False
-
-    def _mine(self) -> bool:
-        mine = self.seen == self.e.k
-        self.seen += 1
-        return mine
-
-    def visit(self, node: ast.AST) -> ast.AST:
-        node = self.generic_visit(node)
-        if self.done or not isinstance(node, ast.expr):
-            return node
-        op = self.e.op
-        if op == "sub":
-            if isinstance(node, ast.Name) and not isinstance(node.ctx, ast.Load):
-                return node
-            if ast.unparse(node) == self.e.old and self._mine():
-                self.done = True
-                return _hit(ast.parse(self.e.new, mode="eval").body)
-            return node
-        if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and len(node.args) == 2):
-            return node
-        f = node.func
-        if op in ("flip", "swap") and f.attr in ("lt", "le") and self._mine():
-            self.done = True
-            if op == "flip":
-                f.attr = "le" if f.attr == "lt" else "lt"
-            else:
-                node.args = node.args[::-1]
-            return _hit(node)
-        if op in ("keep0", "keep1") and f.attr in ("max", "min") and self._mine():
-            self.done = True
-            return _hit(node.args[0 if op == "keep0" else 1])
-        return node
-
-
-def _drop(fn: ast.FunctionDef, e: Edit) -> tuple[bool, int]:
-    """Replace the k-th statement whose source starts with ``e.old`` by a no-op."""
-    seen = 0
-    for node in ast.walk(fn):
-        for name in ("body", "orelse", "finalbody"):
-            stmts = getattr(node, name, None)
-            if not isinstance(stmts, list):
-                continue
-            for i, st in enumerate(stmts):
-                if isinstance(st, ast.stmt) and ast.unparse(st).startswith(e.old):
-                    if seen == e.k:
-                        stmts[i] = ast.Expr(_hit(ast.Constant(None)))
-                        return True, seen + 1
-                    seen += 1
-    return False, seen
-
-
-def _find(tree: ast.Module, qualname: str) -> ast.FunctionDef:
-    body: list[ast.stmt] = tree.body
-    parts = qualname.split(".")
-    for i, part in enumerate(parts):
-        for node in body:
-            last = i == len(parts) - 1
-            if last and isinstance(node, ast.FunctionDef) and node.name == part:
-                return node
-            if not last and isinstance(node, ast.ClassDef) and node.name == part:
-                body = node.body
-                break
-        else:
-            break
-    raise LookupError(f"no function {qualname}")
-
-
-def _resolve(ns: object, qualname: str) -> types.FunctionType:
-    obj = ns
-    for part in qualname.split("."):
-        obj = inspect.getattr_static(obj, part) if isinstance(obj, type) else getattr(obj, part)
-    if isinstance(obj, property):
-        obj = obj.fget
-    if isinstance(obj, (staticmethod, classmethod)):
-        obj = obj.__func__
-    return obj  # type: ignore[return-value]
-
-
-def mutated_source(module: str, edits: tuple[Edit, ...]) -> str:
-    """The mutated module's source (for reading a mutant; ``applied`` compiles the tree)."""
-    return ast.unparse(_mutated_tree(module, edits))
-
-
-def _mutated_tree(module: str, edits: tuple[Edit, ...]) -> ast.Module:
-    mod = importlib.import_module(module)
-    tree = ast.parse(inspect.getsource(mod))
-    for e in edits:
-        fn = _find(tree, e.function)
-        if e.op == "drop":
-            done, seen = _drop(fn, e)
-        else:
-            m = _Mutator(e)
-            m.visit(fn)
-            done, seen = m.done, m.seen
-        if not done:
-            raise LookupError(f"{e}: only {seen} matching sites")
-    return ast.fix_missing_locations(tree)
-
-
-# --------------------------------------------------------------------------------------
+__all__ = ["BY_NAME", "CONTROLLER", "HIT", "MUTANTS", "VERIFIER", "Edit", "Hits", "Mutant", "Outcome",
+           "applied", "mutated_source", "run"]
 
 
 @dataclass(frozen=True)
@@ -179,48 +44,20 @@ class Mutant:
     what: str
     expect: str = ""  # the obligation expected to catch it
     equivalent: str = ""  # why no obligation can catch it (then it does not count)
+    tests: tuple[str, ...] = ()  # verifier mutants: the say-no tests that must catch it
+
+    @property
+    def verifier(self) -> bool:
+        return bool(self.tests)
 
 
-@dataclass
-class Hits:
-    count: Counter = field(default_factory=Counter)
-
-    def __call__(self, v: object) -> object:
-        self.count["hit"] += 1
-        return v
-
-
-@contextmanager
-def applied(m: Mutant) -> Iterator[Hits]:
+def applied(m: Mutant) -> AbstractContextManager[Hits]:
     """Run the mutant's code inside the block (in this process); restore afterwards."""
-    hits = Hits()
-    swaps: list[tuple[types.FunctionType, types.CodeType]] = []
-    mods: list[types.ModuleType] = []
-    try:
-        for module in dict.fromkeys(e.module for e in m.edits):
-            mine = tuple(e for e in m.edits if e.module == module)
-            orig = importlib.import_module(module)
-            fresh = types.ModuleType(module)
-            fresh.__dict__.update(__package__=orig.__package__, __file__=orig.__file__, __name__=module)
-            exec(compile(_mutated_tree(module, mine), f"<mutant {m.name}: {module}>", "exec"), fresh.__dict__)
-            orig.__dict__[HIT] = hits
-            mods.append(orig)
-            for fname in dict.fromkeys(e.function for e in mine):
-                old, new = _resolve(orig, fname), _resolve(fresh, fname)
-                if old.__code__.co_freevars != new.__code__.co_freevars:
-                    raise RuntimeError(f"{fname}: closure changed")
-                swaps.append((old, old.__code__))
-                old.__code__ = new.__code__
-        yield hits
-    finally:
-        for fn, code in reversed(swaps):
-            fn.__code__ = code
-        for mod in mods:
-            mod.__dict__.pop(HIT, None)
+    return applied_edits(m.name, m.edits)
 
 
 # --------------------------------------------------------------------------------------
-# The catalogue.  Shapes (verify.domain.shapes()): 0 R=CAV p=CAV alone; 1 with p+1 CAV;
+# The catalogue of controller mutants.  Shapes (verify.domain.shapes()): 0 R=CAV p=CAV alone; 1 with p+1 CAV;
 # 3 R=CAV p=CAT alone; 4 with p+1 CAV; 6 R=CAT p=CAT alone; 9 R=CAT p=CAV alone (lane
 # change, no neighbours); 10 with q+1; 11 with q; 45 R=CAV p=CAV with p−1 CAV.
 # See benchmarks/mutants.py for the kill rate.
@@ -246,7 +83,7 @@ def _nocheck(name: str, edit: Edit, shapes: tuple[int, ...], what: str, expect: 
     return Mutant(f"nocheck.{name}", (NO_CHECK, edit), shapes, f"{what}, no plan check", expect)
 
 
-MUTANTS: tuple[Mutant, ...] = (
+CONTROLLER: tuple[Mutant, ...] = (
     # ---- the reference's own plan check (safety.py, controllers.decide) ----------------
     Mutant("safety.drop_actuation", (_e(S_, "conditions", "drop", old="out.append((f'actuation:"),),
            (1,), "plan check forgets actuation", "actuation"),
@@ -336,6 +173,59 @@ MUTANTS: tuple[Mutant, ...] = (
              "Ref-2 dropped: q+1 may end faster than p", "gap.continuous"),
 )
 
+
+# ---- verifier mutants ---------------------------------------------------------------
+# Each is a fault an independent review found that left every default test green.
+R_, RC, OB, KN, DM = ("verify.core.rules", "verify.recheck", "verify.obligations", "strategies.kinematics",
+                      "strategies.domain")
+
+
+def _v(name: str, edit: Edit, what: str, *tests: str) -> Mutant:
+    return Mutant(name, (edit,), (), what, tests=tests)
+
+
+VERIFIER: tuple[Mutant, ...] = (
+    _v("recheck.confirms_every_model",
+       _e(RC, "violation", "first", new="return Verdict(True, 0.0, 'mutant: every model confirmed')"),
+       "the exact re-check confirms every model", "test_recheck_refuses_another_path",
+       "test_recheck_refuses_a_state_without_plan", "test_recheck_refuses_without_violating_instant",
+       "test_finish_refuses_an_unconfirmed_model"),
+    _v("rules.unknown_is_unsat", _e(R_, "answer", "sub", old="r == z3.unsat", new="r != z3.sat"),
+       "z3's unknown read as unsat", "test_unknown_stays_unknown"),
+    _v("rules.unknown_is_proved", _e(R_, "finish", "sub", old="r == 'unsat'", new="r != 'sat'"),
+       "a solver unknown counted as proved", "test_unknown_stays_unknown"),
+    _v("rules.any_hypothesis", _e(R_, "Facts.admits", "first", new="return True"),
+       "a slice may assume formulas that are not the path's", "test_refute_refuses_foreign_hypotheses"),
+    _v("rules.fallback_exit_unknown_ignored", _e(R_, "full", "drop", old="worst = r"),
+       "fallback rule: an exit z3 gave up on counts as refuted", "test_fallback_rule"),
+    _v("rules.closed_form_no_premise", _e(R_, "closed_form", "drop", old="if not premise(sar, P)"),
+       "closed form proves gap >= check spacing without asking spacing >= S_safe",
+       "test_closed_form_asserts_its_premise"),
+    _v("obligations.gap_follower_length",
+       _e(OB, "gap", "sub", old="P.types[lead.vtype].length", new="P.types[follow.vtype].length"),
+       "gap measured with the follower's length", "test_checks_catch_gap_merge",
+       "test_checks_catch_gap_lane_change", "test_checks_catch_gap_continuous"),
+    _v("obligations.skip_unplanned_pairs",
+       _e(OB, "checks", "sub", old="va.id not in planned and vb.id not in planned",
+          new="va.id not in planned or vb.id not in planned"),
+       "gap.continuous skips every pair with an unplanned vehicle", "test_checks_catch_gap_continuous"),
+    _v("safety.nonempty_flipped", _e(S_, "conditions", "sub", old="ar.lt(lo, hi)", new="ar.lt(hi, lo)"),
+       "plan check: a pair's interval counts as empty when it is not",
+       "test_plan_check_rejects_a_violated_pair"),
+    _v("kinematics.empty_flipped", _e(KN, "gaps_hold", "sub", old="ar.lt(c1, c0)", new="ar.lt(c0, c1)"),
+       "gaps_hold: a piece pair's interval counts as empty when it is not",
+       "test_plan_check_rejects_a_violated_pair"),
+    _v("safety.nonempty_unbounded_flipped",
+       _e(S_, "conditions", "sub", old="ar.le(lo, lo)", new="ar.lt(lo, lo)"),
+       "plan check: an unbounded pair interval counts as empty", "test_plan_check_rejects_a_violated_pair"),
+    _v("kinematics.empty_unbounded_flipped",
+       _e(KN, "gaps_hold", "sub", old="ar.not_(ar.le(c0, c0))", new="ar.le(c0, c0)"),
+       "gaps_hold: an unbounded piece pair interval counts as empty",
+       "test_plan_check_rejects_a_violated_pair"),
+    _v("domain.R_x_one_metre", _e(DM, "Domain", "default", old="R_x", new="(F(-2), F(-1))"),
+       "the domain's R_x narrowed to one metre", "test_domain_edges_are_inside"),
+)
+MUTANTS = CONTROLLER + VERIFIER
 BY_NAME = {m.name: m for m in MUTANTS}
 
 
@@ -353,10 +243,12 @@ class Outcome:
 
 def run(m: Mutant, timeout_ms: int = 10_000, obligation: str | None = None,
         shape_list: list | None = None) -> tuple[Outcome, dict]:
-    """Prove ``reference`` with the mutant applied on its shapes (in this process)."""
+    """Prove ``reference`` with a controller mutant applied on its shapes (in this process)."""
     from .domain import shapes
     from .prove import prove
 
+    if m.verifier and shape_list is None:
+        raise ValueError(f"{m.name} is a verifier mutant: its say-no tests kill it, not a proof")
     todo = shape_list if shape_list is not None else [shapes()[i] for i in m.shapes]
     t0 = time.perf_counter()
     with applied(m) as hits:

@@ -1,0 +1,210 @@
+"""The obligations, the plan check and the domain say no to hand-built wrong inputs.
+
+Mixed CAV/CAT plans over exact rationals that break one obligation each are caught by
+``verify.obligations.checks`` evaluated exactly, while a twin that keeps it passes
+every check.  The gap plans put a CAT leader (7 m) just ahead of a CAV follower (5 m):
+the gap passes only if the follower's length were used.  The plan check rejects a
+plan whose pair interval is non-empty and violated; the documented edges of the
+domain are inside it.
+
+Each test takes no fixture: ``tests/test_core_mutants.py`` calls them with verifier
+mutants applied and expects one of them to fail.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction as F
+
+import z3
+
+from strategies.arith import ExactArith
+from strategies.domain import Domain, conditions
+from strategies.kinematics import Trajectory, min_gap
+from strategies.params import DEFAULT
+from strategies.plan import Plan, VehiclePlan
+from strategies.safety import conditions as plan_check
+from strategies.state import Neighbourhood, Vehicle
+from verify.domain import shapes, symbolic_state
+from verify.obligations import checks, everyone
+from verify.recheck import neighbourhood
+
+AR = ExactArith()
+P = DEFAULT
+MERGE_SPEED = "v_merge in [v_min, v_max] (Eq 15)"
+
+
+def n(x: int | float | F | str) -> object:
+    return AR.num(F(x))
+
+
+def traj(x0: object, v0: object, *segs: tuple[object, object]) -> Trajectory:
+    """From (x0, v0) at t = 0 under accelerations ``(start, a)``; none: constant speed."""
+    return Trajectory(n(x0), n(v0), tuple((n(t), n(a)) for t, a in segs) or ((n(0), n(0)),))
+
+
+def veh(vid: str, vtype: str, lane: str, x: object, v: object) -> Vehicle:
+    return Vehicle(vid, vtype, lane, n(x), n(v))
+
+
+def plan_of(*vps: VehiclePlan, order: dict | None = None) -> Plan:
+    return Plan("reference", ("hand-built",), True, vps, order=order or {})
+
+
+def resting_R(vtype: str = "CAV") -> VehiclePlan:
+    """R planned to wait on the ramp at rest (so ``lane.end`` holds)."""
+    return VehiclePlan("R", vtype, "ramp", traj(-100, 0))
+
+
+def nb_of(R: Vehicle, p: Vehicle, pm1: Vehicle | None = None, qp1: Vehicle | None = None) -> Neighbourhood:
+    return Neighbourhood(R, p, pm1, None, None, qp1)
+
+
+def broken(plan: Plan, nb: Neighbourhood) -> set[tuple[str, str]]:
+    """(obligation, detail) of every check the plan breaks, exactly; a timed check at
+    its interval's start and at the closed-form worst instant of either order."""
+    vs = {v.id: v for v in everyone(AR, plan, nb)[0]}
+    out = set()
+    for c in checks(AR, P, plan, nb, n(30)):
+        if c.interval is None:
+            ts = [None]
+        else:
+            lo, hi = c.interval
+            a, b = (vs[i] for i in c.pair)
+            ts = [lo] + [min_gap(AR, x.traj, y.traj, n(P.types[x.vtype].length), lo, hi)[1]
+                         for x, y in ((a, b), (b, a))]
+        if not all(c.holds(AR, t) for t in ts):
+            out.add((c.obligation, c.detail))
+    return out
+
+
+def gap_merge_case(ahead: str) -> tuple[Plan, Neighbourhood]:
+    """R (CAV) merges at t = 1 at x = 0 behind p (CAT, unplanned), ``ahead`` m in front."""
+    R = VehiclePlan("R", "CAV", "ramp", traj(-20, 20), n(1), "outer")
+    x_p = F(ahead) - 20  # p drives 20 m by t = 1
+    return plan_of(R), nb_of(veh("R", "CAV", "ramp", -20, 20), veh("p", "CAT", "outer", x_p, 20))
+
+
+def test_checks_catch_gap_merge() -> None:
+    assert broken(*gap_merge_case("9.24")) == set()  # 9.24 - 7 = 2.24 >= S_safe
+    # 7.24 m: 0.24 behind a 7 m truck (2.24 if it were 5 m long)
+    assert broken(*gap_merge_case("7.24")) == {("gap.merge", "R~p"), ("gap.continuous", "outer:R~p")}
+
+
+def gap_lane_change_case(behind: str) -> tuple[Plan, Neighbourhood]:
+    """p (CAT) changes to the inner lane at t = 1 in front of q+1 (CAV, unplanned)."""
+    p = VehiclePlan("p", "CAT", "outer", traj(0, 20), n(1), "inner")
+    nb = nb_of(veh("R", "CAV", "ramp", -100, 0), veh("p", "CAT", "outer", 0, 20),
+               qp1=veh("qp1", "CAV", "inner", -F(behind), 20))
+    return plan_of(resting_R(), p), nb
+
+
+def test_checks_catch_gap_lane_change() -> None:
+    assert broken(*gap_lane_change_case("9.24")) == set()
+    bad = broken(*gap_lane_change_case("7.24"))
+    assert bad == {("gap.lane_change", "p~qp1"), ("gap.continuous", "inner:p~qp1")}
+
+
+def gap_continuous_case(x_p: str) -> tuple[Plan, Neighbourhood]:
+    """p (CAV) speeds up to 24 m/s and back behind p-1 (CAT, unplanned, 20 m/s): it
+    gains 8 m by t = 4, its closest instant."""
+    p = VehiclePlan("p", "CAV", "outer", traj(x_p, 20, (0, 2), (2, -2), (4, 0)))
+    nb = nb_of(veh("R", "CAV", "ramp", -100, 0), veh("p", "CAV", "outer", x_p, 20),
+               pm1=veh("pm1", "CAT", "outer", 50, 20))
+    return plan_of(resting_R(), p), nb
+
+
+def test_checks_catch_gap_continuous() -> None:
+    assert broken(*gap_continuous_case("32.76")) == set()
+    plan, nb = gap_continuous_case("34.76")  # 8.24 m at t = 0, 0.24 m at t = 4
+    assert broken(plan, nb) == {("gap.continuous", "outer:p~pm1")}
+    (chk,) = [c for c in checks(AR, P, plan, nb, n(30)) if c.detail == "outer:p~pm1"]
+    assert chk.holds(AR, n(0)) and not chk.holds(AR, n(4))  # only continuous time sees it
+
+
+def test_checks_catch_actuation_speed_lane_end() -> None:
+    far_p = veh("p", "CAV", "outer", -500, 20)
+
+    def R_only(R: VehiclePlan, x: object = -100, v: object = 0) -> set[tuple[str, str]]:
+        return broken(plan_of(R), nb_of(veh("R", R.vtype, "ramp", x, v), far_p))
+
+    # a CAT brakes at most 4 m/s^2 (a CAV 4.5): the type is what matters
+    def braking(vtype: str, a: str, t_rest: F) -> VehiclePlan:
+        return VehiclePlan("R", vtype, "ramp", traj(-100, 10, (0, a), (t_rest, 0)))
+
+    assert R_only(braking("CAT", "-4", F(5, 2)), v=10) == set()
+    assert R_only(braking("CAV", "-4.25", F(40, 17)), v=10) == set()
+    assert R_only(braking("CAT", "-4.25", F(40, 17)), v=10) == {("actuation", "R")}
+    # R merges at x = 199 / 201 (L_b = 200), and at 17 / 16 m/s (v_min = 16.67)
+    assert R_only(VehiclePlan("R", "CAV", "ramp", traj(179, 20), n(1), "outer"), 179, 20) == set()
+    assert R_only(VehiclePlan("R", "CAV", "ramp", traj(181, 20), n(1), "outer"), 181, 20
+                  ) == {("lane.end", "0 <= x_merge <= L_b")}
+    assert R_only(VehiclePlan("R", "CAV", "ramp", traj(-17, 17), n(1), "outer"), -17, 17) == set()
+    assert R_only(VehiclePlan("R", "CAV", "ramp", traj(-16, 16), n(1), "outer"), -16, 16
+                  ) == {("speed", MERGE_SPEED)}
+    assert R_only(VehiclePlan("R", "CAV", "ramp", traj(201, 0)), 201) == {("lane.end", "R rests before L_b")}
+    # p's planned speed: 27.5 / 28 m/s (v_max = 27.78), and below 0
+    for segs, bad in ((((0, F(1, 2)), (1, 0)), False), (((0, 1), (1, 0)), True)):
+        p = VehiclePlan("p", "CAV", "outer", traj(-500, 27, *segs))
+        got = broken(plan_of(resting_R(), p), nb_of(veh("R", "CAV", "ramp", -100, 0), far_p))
+        assert got == ({("speed", "p")} if bad else set())
+    p = VehiclePlan("p", "CAV", "outer", traj(-500, 5, (0, -2), (5, 0)))
+    assert ("speed", "p") in broken(plan_of(resting_R(), p), nb_of(veh("R", "CAV", "ramp", -100, 0), far_p))
+
+
+# --------------------------------------------------------------------------------------
+# reference's plan check
+
+
+def verdicts(*vps: VehiclePlan, order: dict) -> dict[str, bool]:
+    return dict(plan_check(AR, P, plan_of(*vps, order=order)))
+
+
+def test_plan_check_rejects_a_violated_pair() -> None:
+    """p+1 (CAV) closes in on p (CAT) from 3 m while both are in the outer lane, on
+    [0, 10.1): p+1 changes lanes at t = 10 (plus the replay's step)."""
+    p = VehiclePlan("p", "CAT", "outer", traj(50, 20))
+    order = {"outer": ("p", "pp1"), "inner": ("pp1",)}
+    closing = VehiclePlan("pp1", "CAV", "outer", traj(40, 20, (0, 1), (4, 0)), n(10), "inner")
+    keeping = VehiclePlan("pp1", "CAV", "outer", traj(40, 20), n(10), "inner")
+    got = verdicts(p, closing, order=order)
+    assert got["gap:outer:pp1->p"] is False
+    assert all(ok for name, ok in got.items() if name != "gap:outer:pp1->p")
+    assert all(verdicts(p, keeping, order=order).values())
+    # The same with p+1 staying in the lane: the interval [0, inf) has no end.
+    stays = VehiclePlan("pp1", "CAV", "outer", traj(40, 20, (0, F(1, 10)), (4, 0)))
+    assert verdicts(p, stays, order={"outer": ("p", "pp1")})["gap:outer:pp1->p"] is False
+    # Never in the lane together (p leaves at 1 + step, R enters at 5): no gap to keep.
+    leaves = VehiclePlan("p", "CAT", "outer", traj(50, 20), n(1), "inner")
+    enters = VehiclePlan("R", "CAV", "ramp", traj(45, 20), n(5), "outer")
+    assert all(verdicts(leaves, enters, order={"outer": ("p", "R")}).values())
+
+
+# --------------------------------------------------------------------------------------
+# the domain
+
+
+#: The documented ranges (``strategies.domain.Domain``, printed in every proof report):
+#: R on the ramp from -390 m to -1 m at 10 m/s to v_ramp; mainline vehicles from -700 m
+#: to 300 m at v_min to v_max.  A domain may grow; these edges must stay inside.
+EDGES = {"R.x": (F(-390), F(-1)), "R.v": (F(10), P.v_ramp), "p.x": (F(-700), F(300)),
+         "p.v": (P.v_min, P.v_max)}
+
+
+def corners() -> list[dict[str, F]]:
+    out: list[dict[str, F]] = [{}]
+    for name, ends in EDGES.items():
+        out = [dict(c, **{name: e}) for c in out for e in ends]
+    return out
+
+
+def test_domain_edges_are_inside() -> None:
+    shape, dom = shapes()[0], Domain()
+    _, cs = symbolic_state(shape, dom, P)
+    for c in corners():
+        assert all(conditions(AR, neighbourhood(shape, c, AR), dom, P)), c
+        s = z3.Solver()  # the proofs' own constraints admit it too
+        s.add(*cs, *[z3.Real(k) == z3.RealVal(str(v)) for k, v in c.items()])
+        assert s.check() == z3.sat, c
+    # and a state upstream of the ramp's start (-400 m) is not: the test can fail
+    far = dict(corners()[0], **{"R.x": F(-10_000)})
+    assert not all(conditions(AR, neighbourhood(shape, far, AR), dom, P))

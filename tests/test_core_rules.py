@@ -1,0 +1,180 @@
+"""The proof rules say no: wrong inputs fed to the status-minting code are refused.
+
+Real z3 queries throughout (nothing mocked): an ``unknown`` made by a tiny resource
+limit stays unknown; a query assuming something that is not the path's is refused;
+the fallback rule does not read an exit z3 gave up on as refuted; the closed form
+does not prove a gap against a spacing below S_safe; a model the exact re-check does
+not confirm (another path, no plan, no violating instant) is not a counterexample.
+
+Each test takes no fixture: ``tests/test_core_mutants.py`` calls them with verifier
+mutants applied and expects one of them to fail.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from fractions import Fraction as F
+
+import z3
+
+from strategies.kinematics import Trajectory
+from strategies.params import DEFAULT, Params
+from strategies.plan import Plan, VehiclePlan
+from verify.core import rules
+from verify.domain import Domain, shapes
+from verify.engine import state_names
+from verify.recheck import violation
+from verify.search import Slicer, Solver, candidates
+from verify.symbolic import Exit, PathResult, SymArith
+
+SHAPE = shapes()[0]  # R a CAV, p a CAV, nobody else
+#: reference merges R behind p (cav.ramp_adjust) here and keeps every obligation.
+MERGES = {"R.x": F(-200), "R.v": F(15), "p.x": F(-100), "p.v": F(25)}
+#: reference falls back here; paper merges and overruns the acceleration lane.
+FALLS_BACK = {"R.x": F(-200), "R.v": F(15), "p.x": F(-300), "p.v": F(20)}
+#: paper divides by zero in Eq (24) here (v_p = v_0): it has no plan.
+NO_PLAN = {"R.x": F(-200), "R.v": F(50, 3), "p.x": F(-300), "p.v": F(50, 3)}
+LANE_END = "0 <= x_merge <= L_b"
+
+
+def hard() -> list[z3.BoolRef]:
+    """A satisfiable nonlinear query z3 needs ~140k resource units for."""
+    x, y, z = z3.Reals("x y z")
+    return [x * x * x + y * y * y == 9 * z * z * z, x > 0, y > 0, z > 0, x * y * z > 3, x + y < 5 * z]
+
+
+def bare_path(value: object = None, guards: list[z3.BoolRef] | None = None, exits: list[Exit] | None = None
+              ) -> PathResult:
+    pr = PathResult([], list(guards or []), [f"g{i}" for i in range(len(guards or []))], [], [], value)
+    if exits:
+        pr.extra["exits"] = exits
+    return pr
+
+
+def model_of(values: dict[str, F]) -> z3.ModelRef:
+    s = z3.Solver()
+    s.add(*[z3.Real(n) == z3.RealVal(str(v)) for n, v in values.items()])
+    assert s.check() == z3.sat
+    return s.model()
+
+
+def finish(controller: str, values: dict[str, F], path: tuple[str, ...], obligation: str, detail: str,
+           r: str, m: z3.ModelRef | None) -> rules.Finding:
+    states = candidates(m, state_names(SHAPE)) if m is not None else ()
+    return rules.finish(controller, SHAPE, Domain(), DEFAULT, path, obligation, detail, r, m, states, 0.0)
+
+
+# --------------------------------------------------------------------------------------
+# only unsat is proved
+
+
+def test_unknown_stays_unknown() -> None:
+    q = hard()
+    assert rules.ask([], q, rlimit=10**7, timeout_ms=60_000)[0] == "sat"  # a real question
+    r, m = rules.ask([], q, rlimit=5_000, timeout_ms=60_000)
+    assert (r, m) == ("unknown", None)
+    # through the search's solver and the whole-path rule, at a limit it gives up at
+    solver = Solver([])
+    assert solver.check(q, ms=5) == ("unknown", None)
+    pr = bare_path()
+    r2, m2 = rules.full(solver, pr, rules.Facts(pr, []), [], q, ms=5)
+    assert r2 == "unknown"
+    f = finish("reference", MERGES, ("cav.ramp_adjust",), "lane.end", LANE_END, r2, m2)
+    assert f.status == "unknown" and f.values is None
+    assert finish("reference", MERGES, ("cav.ramp_adjust",), "lane.end", LANE_END, "unsat", None
+                  ).status == "proved"
+
+
+def test_refute_refuses_foreign_hypotheses() -> None:
+    x = z3.Real("x")
+    pr = bare_path(guards=[x > 5])
+    facts = rules.Facts(pr, [])
+    solver = Solver([])
+    assert facts.refute(solver, [x > 5], [x < 3]) == "unsat"  # the path's own guard: a proof
+    assert facts.refute(solver, [], [x < 3]) == "sat"  # a slice without it: no proof
+    # Assumptions the path does not make refute anything: refused, and never cached.
+    assert facts.refute(solver, [z3.BoolVal(False)], [x < 3]) == "unknown"
+    assert facts.refute(solver, [x > 100], [x < 50]) == "unknown"
+    assert rules.full(solver, pr, facts, [x > 100], [x < 50]) == ("unknown", None)
+    assert rules.full(solver, pr, facts, [], [x < 3])[0] == "unsat"
+
+
+def test_fallback_rule() -> None:
+    """A violation on the fallback plan (explored over the whole domain) counts only at
+    a state that falls back: where one of the exits' checks fails."""
+    x = z3.Real("x")
+    solver = Solver([])
+
+    def rule(*conds: z3.BoolRef) -> str:
+        pr = bare_path(exits=[Exit(f"ref.e{i}", (), (), c) for i, c in enumerate(conds)])
+        return rules.full(solver, pr, rules.Facts(pr, []), [], [x > 0], ms=5)[0]
+
+    assert rule(x > -1) == "unsat"  # every violating state passes the check: none falls back
+    assert rule(x > -1, x < 1) == "sat"  # x >= 1 fails the second check
+    assert rule(x > -1, z3.Not(z3.And(*hard()))) == "unknown"  # z3 gave up on an exit
+
+
+def test_closed_form_asserts_its_premise() -> None:
+    """The closed form proves gap >= check_spacing.  With a spacing below S_safe (a
+    negative plan margin) that is no proof of gap >= S_safe: refused, even where the
+    spacing itself holds.  CAT leader (7 m) 1 m ahead of a CAV follower."""
+    sar = SymArith([])
+
+    def closed(gap: int, P: Params) -> str:
+        lead = VehiclePlan("p", "CAT", "outer", Trajectory.constant(sar, sar.num(20), sar.num(20)))
+        follow = VehiclePlan("pp1", "CAV", "outer", Trajectory.constant(sar, sar.num(13 - gap), sar.num(20)))
+        plan = Plan("reference", ("x",), True, (lead, follow), order={"outer": ("p", "pp1")})
+        pr = bare_path(plan)
+        solver = Solver([])
+        t = z3.Real("t")
+        (pl,), (pf,) = lead.traj.pieces(sar), follow.traj.pieces(sar)
+        return rules.closed_form(solver, pr, rules.Facts(pr, sar.axioms), Slicer(pr, solver.consts), plan,
+                                 "outer", ("p", "pp1"), pl, pf, [t >= 0], t, set(), sar, P)[0]
+
+    low = replace(DEFAULT, plan_margin=F(-1))  # check spacing S_safe - 1/2 = 0.74 m
+    assert not rules.premise(sar, low) and rules.premise(sar, DEFAULT)
+    assert closed(1, low) == "unknown"  # 0.74 <= gap 1 < S_safe: no proof
+    assert closed(2, DEFAULT) == "unsat"  # gap 2 >= spacing 1.265 >= S_safe: proved
+    assert closed(1, DEFAULT) == "unknown"
+
+
+# --------------------------------------------------------------------------------------
+# a model is a counterexample only when the exact re-check confirms it
+
+
+def test_recheck_refuses_another_path() -> None:
+    v = violation("reference", SHAPE, FALLS_BACK, Domain(), DEFAULT, ("cav.ramp_adjust",), "lane.end",
+                  LANE_END)
+    assert not v.confirmed and "takes path ['fallback']" in v.note
+
+
+def test_recheck_refuses_a_state_without_plan() -> None:
+    v = violation("paper", SHAPE, NO_PLAN, Domain(), DEFAULT, ("cav.ramp_adjust",), "lane.end", LANE_END)
+    assert not v.confirmed and v.note.startswith("no plan")
+
+
+def test_recheck_refuses_without_violating_instant() -> None:
+    for t in (None, F(3)):  # with and without the solver's own instant
+        values = dict(MERGES, **({"t": t} if t is not None else {}))
+        v = violation("reference", SHAPE, values, Domain(), DEFAULT, ("cav.ramp_adjust",), "gap.continuous",
+                      "outer:p~R")
+        assert not v.confirmed and v.note == "no violating instant found exactly"
+
+
+def test_recheck_confirms_a_real_violation() -> None:
+    """The control: paper really overruns the acceleration lane at FALLS_BACK."""
+    v = violation("paper", SHAPE, FALLS_BACK, Domain(), DEFAULT, ("cav.ramp_adjust",), "lane.end", LANE_END)
+    assert v.confirmed
+    f = finish("paper", FALLS_BACK, ("cav.ramp_adjust",), "lane.end", LANE_END, "sat", model_of(FALLS_BACK))
+    assert f.status == "counterexample" and f.values is not None
+
+
+def test_finish_refuses_an_unconfirmed_model() -> None:
+    m = model_of(MERGES)
+    f = finish("reference", MERGES, ("cav.ramp_adjust",), "lane.end", LANE_END, "sat", m)
+    assert f.status == "unknown" and f.values is None and "not confirmed" in f.note
+    f = finish("reference", MERGES, ("fallback",), "lane.end", "R rests before L_b", "sat", m)
+    assert f.status == "unknown" and "takes path" in f.note
+    outside = dict(MERGES, **{"R.x": F(-500)})  # R upstream of the ramp: outside the domain
+    f = finish("paper", outside, ("cav.ramp_adjust",), "lane.end", LANE_END, "sat", model_of(outside))
+    assert f.status == "unknown"
