@@ -1,8 +1,10 @@
-"""The verifier: symbolic execution, the proof of ``reference`` on small shapes, the
-``paper`` counterexamples, seeded mutants the proof must catch, determinism.
+"""The verifier: symbolic execution, the proof of ``reference`` on one shape of every
+case family, the ``paper`` counterexamples, seeded mutants the proof must catch,
+determinism.
 
-Only shapes 0 and 1 of ``verify.domain.shapes()`` (R a CAV, p a CAV, without / with
-p+1) are proved here; the full run is ``benchmarks/prove.py``.
+``COVER`` is the fewest shapes of ``verify.domain.shapes()`` whose paths take every
+case id ``reference`` has and the obligation ``gap.lane_change``; the proof over all
+63 shapes is ``tests/test_slow.py`` (``-m slow``).
 """
 
 from __future__ import annotations
@@ -20,13 +22,26 @@ from strategies.controllers import decide, decide_or_fallback
 from strategies.params import DEFAULT
 from strategies.state import Vehicle, neighbourhood
 from verify import mutants
-from verify.domain import Domain, shapes
+from verify.domain import Domain, Shape, shapes
 from verify.obligations import checks
-from verify.prove import prove
+from verify.prove import CASE_IDS, prove
 from verify.recheck import neighbourhood as exact_neighbourhood
 from verify.symbolic import SymArith, explore
 
-SHAPES = [shapes()[0], shapes()[1]]
+SHAPES = [shapes()[0], shapes()[1]]  # paper: R a CAV, p a CAV, without / with p+1
+
+#: Four requirements no shape meets two of: the lane-change cases and gap.no_leader
+#: need R a CAT, p a CAV and no p-1; gap.both and ramp.adjust need p-1 and p+1;
+#: cav.ramp_adjust needs R a CAV; catcat.ramp_adjust R and p CATs.  So four shapes at
+#: least, and these four (the fastest such set, about 5 s) take every case:
+#: 12 R=CAT p=CAV q q+1 (lc.*, adjust.p, gap.no_leader, gap.lane_change),
+#: 31 R=CAT p=CAV p-1=CAV p+1=CAT q (gap.ok/lead_accel/follow_decel/both, ramp.*),
+#: 54 R=CAV p=CAT p-1=CAT (cav.ramp_adjust), 57 R=CAT p=CAT p-1=CAV (catcat.ramp_adjust);
+#: fallback on every one.
+COVER = [shapes()[i] for i in (12, 31, 54, 57)]
+REFERENCE_CASES = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader",
+                   "gap.lead_accel", "gap.follow_decel", "gap.both", "adjust.p", "ramp.adjust",
+                   "ramp.follow_decel", "catcat.ramp_adjust", "cav.ramp_adjust", "fallback")
 
 
 # --------------------------------------------------------------------------------------
@@ -103,12 +118,12 @@ def test_side_conditions_recorded_for_div_sqrt_pick() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# (b) reference is proved on shapes 0 and 1
+# (b) reference is proved on one shape of every case family
 
 
 @pytest.fixture(scope="module")
 def reference_report() -> dict:
-    report, _ = prove("reference", shape_list=SHAPES, workers=1)
+    report, _ = prove("reference", shape_list=COVER, workers=1)
     return report
 
 
@@ -120,35 +135,45 @@ def _values(scn: dict) -> dict[str, Fraction]:
     return out
 
 
-def _shape_of(scn: dict):  # noqa: ANN202
-    return SHAPES[1] if any(v["id"] == "pp1" for v in scn["vehicles"]) else SHAPES[0]
+def _shape_of(scn: dict) -> Shape:
+    """The shape a scenario of a counterexample or witness is written for."""
+    t = {v["id"]: v["type"] for v in scn["vehicles"]}
+    return Shape(t["R"], t["p"], t.get("pm1"), t.get("pp1"), "q" in t, "qp1" in t)
 
 
-def test_reference_proved_on_small_shapes(reference_report: dict) -> None:
+def test_reference_proved_on_every_case_family(reference_report: dict) -> None:
     r = reference_report
     assert r["format"] == "mergeproof.proof/1" and r["controller"] == "reference"
     assert r["summary"]["unknown"] == 0 and r["summary"]["counterexample"] == 0
     bad = [(e["id"], e["path"], e["status"]) for e in r["obligations"] if e["status"] != "proved"]
     assert bad == []
+    assert set(REFERENCE_CASES) <= set(CASE_IDS)
+    taken = {c for e in r["obligations"] if e["id"] not in ("coverage", "vacuity") for c in e["path"]}
+    assert set(REFERENCE_CASES) <= taken, set(REFERENCE_CASES) - taken
     ids = {e["id"] for e in r["obligations"]}
-    assert {"gap.merge", "gap.continuous", "actuation", "speed", "lane.end", "defined", "coverage",
-            "vacuity"} <= ids
+    assert {"gap.merge", "gap.lane_change", "gap.continuous", "actuation", "speed", "lane.end", "defined",
+            "coverage", "vacuity"} <= ids
+    lc = {c for e in r["obligations"] if e["id"] == "gap.lane_change" for c in e["path"]}
+    assert {"lc.direct", "lc.rear_yields", "lc.front_speeds"} <= lc
     cov = [e for e in r["obligations"] if e["id"] == "coverage"]
-    assert len(cov) == 1 and cov[0]["status"] == "proved" and cov[0]["instances"] >= 4
+    assert len(cov) == 1 and cov[0]["status"] == "proved" and cov[0]["instances"] >= 4 * len(COVER)
     paths = {tuple(e["path"]) for e in r["obligations"] if e["id"] == "gap.merge"}
-    assert ("cav.ramp_adjust", "ramp.follow_decel") in paths
+    assert ("lc.direct", "gap.both") in paths
 
 
-def test_reference_vacuity_witness(reference_report: dict) -> None:
+def test_reference_vacuity_witnesses(reference_report: dict) -> None:
+    """One witness per case, each a valid scenario whose exact run takes the case."""
     vac = {e["path"][0]: e for e in reference_report["obligations"] if e["id"] == "vacuity"}
-    e = vac["cav.ramp_adjust"]
-    assert e["status"] == "proved"
-    scn = e["counterexample"]
-    validate(json.loads(json.dumps(scn)), "<witness>")  # a valid scenario file
-    shape = _shape_of(scn)
-    ar = ExactArith()
-    plan = decide_or_fallback(ar, DEFAULT, exact_neighbourhood(shape, _values(scn), ar), "reference")
-    assert plan.path[0] == "cav.ramp_adjust" and plan.feasible
+    assert set(REFERENCE_CASES) <= set(vac)
+    for c, e in vac.items():
+        assert e["status"] == "proved", c
+        scn = e["counterexample"]
+        validate(json.loads(json.dumps(scn)), "<witness>")  # a valid scenario file
+        shape = _shape_of(scn)
+        assert shape in COVER
+        ar = ExactArith()
+        plan = decide_or_fallback(ar, DEFAULT, exact_neighbourhood(shape, _values(scn), ar), "reference")
+        assert c in plan.path and plan.feasible, (c, plan.path)
 
 
 # --------------------------------------------------------------------------------------
