@@ -7,9 +7,12 @@ STAMP := $(VENV)/.installed
 check: $(STAMP)
 	$(VENV)/bin/mergeproof check
 
+# Lint, the default tests (pyproject: not marked slow), then the long ones: the proof
+# over every shape and the mutation score.  CI (.ci/run) runs this target.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/pytest -q
+	$(VENV)/bin/pytest -q -m slow
 
 $(VENV)/bin/python:
 	python3 -m venv $(VENV)
