@@ -4,7 +4,7 @@ determinism.
 
 ``COVER`` is the fewest shapes of ``verify.domain.shapes()`` whose paths take every
 case id ``reference`` has and the obligation ``gap.lane_change``; the proof over all
-63 shapes is ``tests/test_slow.py`` (``-m slow``).
+63 shapes and the mutation score are the ``slow`` tests at the end.
 """
 
 from __future__ import annotations
@@ -320,3 +320,36 @@ def test_corners_prefer_states_that_plan_hands_to_p() -> None:
     assert chosen
     for f in chosen:
         assert plan_takes("paper", f["shape"], f["values"], DEFAULT, f["path"]), f
+
+
+# --------------------------------------------------------------------------------------
+# (f) slow (``pytest -m slow``; ``make test`` runs them after the default tests)
+
+
+@pytest.mark.slow
+def test_reference_proved_on_every_shape() -> None:
+    """The whole proof: every obligation of every path of all 63 shapes is ``proved``,
+    every case id reference has is taken and has a witness (about 2 min on 2 cores)."""
+    report, results = prove("reference", workers=2)
+    assert len(results) == len(shapes()) == 63
+    s = report["summary"]
+    assert s["unknown"] == 0 and s["counterexample"] == 0 and s["proved"] == len(report["obligations"])
+    vac = {e["path"][0] for e in report["obligations"] if e["id"] == "vacuity" and e["status"] == "proved"}
+    assert set(REFERENCE_CASES) <= vac
+    lc = {tuple(e["path"]) for e in report["obligations"] if e["id"] == "gap.lane_change"}
+    assert len(lc) >= 10  # every lane-change path, not one shape's
+
+
+@pytest.mark.slow
+def test_every_controller_mutant_is_killed() -> None:
+    """The mutation score of ``benchmarks/mutants.py``: every non-equivalent controller
+    mutant is killed by the proof on its shapes, its mutated code reached (~2 min)."""
+    survivors = []
+    for m in mutants.CONTROLLER:
+        if m.equivalent:
+            continue
+        out, _ = mutants.run(m)
+        assert out.hits > 0, m.name
+        if not out.killed:
+            survivors.append(m.name)
+    assert survivors == []
