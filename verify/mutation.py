@@ -50,6 +50,7 @@ class Edit:
 
 
 def hit(node: ast.expr) -> ast.expr:
+    """``node`` wrapped in the hit counter: the mutant's code ran when it is evaluated."""
     return ast.Call(ast.Name(HIT, ast.Load()), [node], [])
 
 
@@ -121,6 +122,7 @@ def default(cls: ast.ClassDef, e: Edit) -> tuple[bool, int]:
 
 
 def find(tree: ast.Module, qualname: str) -> ast.FunctionDef | ast.ClassDef:
+    """The syntax tree of ``qualname`` (a function, ``Class.method`` or a class)."""
     body: list[ast.stmt] = tree.body
     parts = qualname.split(".")
     for i, part in enumerate(parts):
@@ -137,6 +139,8 @@ def find(tree: ast.Module, qualname: str) -> ast.FunctionDef | ast.ClassDef:
 
 
 def resolve(ns: object, qualname: str) -> types.FunctionType | type:
+    """The live object of ``qualname`` in module ``ns``: the plain function under a
+    property, staticmethod or classmethod, whose ``__code__`` can be swapped."""
     obj = ns
     for part in qualname.split("."):
         obj = inspect.getattr_static(obj, part) if isinstance(obj, type) else getattr(obj, part)
@@ -153,6 +157,7 @@ def mutated_source(module: str, edits: tuple[Edit, ...]) -> str:
 
 
 def mutated_tree(module: str, edits: tuple[Edit, ...]) -> ast.Module:
+    """The module's syntax tree with ``edits`` applied; a site that is not there raises."""
     mod = importlib.import_module(module)
     tree = ast.parse(inspect.getsource(mod))
     for e in edits:
@@ -176,6 +181,8 @@ def mutated_tree(module: str, edits: tuple[Edit, ...]) -> ast.Module:
 
 @dataclass
 class Hits:
+    """How often the mutated sites were evaluated while the mutant was applied."""
+
     count: Counter = field(default_factory=Counter)
 
     def __call__(self, v: object) -> object:
