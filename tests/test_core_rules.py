@@ -25,7 +25,7 @@ from verify.domain import Domain, shapes
 from verify.engine import state_names
 from verify.recheck import violation
 from verify.search import Slicer, Solver, candidates
-from verify.symbolic import Exit, PathResult, SymArith
+from verify.symbolic import Exit, PathResult, SideCondition, SymArith
 
 SHAPE = shapes()[0]  # R a CAV, p a CAV, nobody else
 #: reference merges R behind p (cav.ramp_adjust) here and keeps every obligation.
@@ -97,6 +97,10 @@ def test_refute_refuses_foreign_hypotheses() -> None:
     assert facts.refute(solver, [x > 100], [x < 50]) == "unknown"
     assert rules.full(solver, pr, facts, [x > 100], [x < 50]) == ("unknown", None)
     assert rules.full(solver, pr, facts, [], [x < 3])[0] == "unsat"
+    # A side condition is assumed by the other obligations, never by ``defined`` itself.
+    pr.side.append(SideCondition("division by zero", "(0)", (), x != 7))
+    assert rules.Facts(pr, []).refute(solver, [x != 7], [x == 7]) == "unsat"
+    assert rules.Facts(pr, [], side=False).refute(solver, [x != 7], [x == 7]) == "unknown"
 
 
 def test_fallback_rule() -> None:

@@ -145,9 +145,10 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
                 seen_side.add(key)
                 t0 = time.perf_counter()
                 goal = [z3.Not(sc.cond)]
-                r, m = facts.refute(solver, sl.axioms_for(goal), goal, short=True), None
+                own = Facts(pr, [], side=False)  # a side condition may not assume itself
+                r, m = own.refute(solver, sl.axioms_for(goal), goal, short=True), None
                 if r != "unsat":
-                    r, m = full(solver, pr, facts, [], goal, list(sc.pc))
+                    r, m = full(solver, pr, own, [], goal, list(sc.pc))
                 yield finish(controller, shape, dom, P, plan.path, "defined", f"{sc.what} in Eq {sc.eq}",
                              r, m, candidates(m, names) if m is not None else (),
                              time.perf_counter() - t0)

@@ -95,11 +95,13 @@ def ask(domain: list[z3.BoolRef], fs: list[z3.BoolRef], rlimit: int, timeout_ms:
 
 class Facts:
     """The formulas a query on one path may assume: its guards, the definitions of its
-    fresh variables, its ``defined`` side conditions (proved as obligations of their
-    own) and the definitions of the obligation's own fresh variables (``extra``)."""
+    fresh variables, the definitions of the obligation's own fresh variables (``extra``)
+    and — except for the ``defined`` obligation itself (``side=False``) — its side
+    conditions, which ``defined`` proves on their own."""
 
-    def __init__(self, pr: PathResult, extra: list[z3.BoolRef]) -> None:
-        self.ids = frozenset(f.get_id() for f in [*pr.axioms, *pr.guards, *(sc.cond for sc in pr.side)])
+    def __init__(self, pr: PathResult, extra: list[z3.BoolRef], side: bool = True) -> None:
+        fs = [*pr.axioms, *pr.guards, *((sc.cond for sc in pr.side) if side else ())]
+        self.ids = frozenset(f.get_id() for f in fs)
         self.extra = extra  # read at each query: it may grow while obligations are built
 
     def admits(self, hyps: Iterable[z3.BoolRef]) -> bool:
