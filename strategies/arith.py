@@ -138,16 +138,22 @@ class Interval:
     def of(x: Interval | int | Fraction) -> Interval:
         if isinstance(x, Interval):
             return x
-        f = Fraction(x)
+        f = x if isinstance(x, Fraction) else Fraction(x)
         return Interval(f, f)
 
     def __add__(self, o: Interval | int | Fraction) -> Interval:
         o = Interval.of(o)
+        if self.lo is self.hi and o.lo is o.hi:  # points (the common case): one sum
+            r = self.lo + o.lo
+            return Interval(r, r)
         return Interval(self.lo + o.lo, self.hi + o.hi)
 
     __radd__ = __add__
 
     def __neg__(self) -> Interval:
+        if self.lo is self.hi:
+            r = -self.lo
+            return Interval(r, r)
         return Interval(-self.hi, -self.lo)
 
     def __sub__(self, o: Interval | int | Fraction) -> Interval:
@@ -158,6 +164,9 @@ class Interval:
 
     def __mul__(self, o: Interval | int | Fraction) -> Interval:
         o = Interval.of(o)
+        if self.lo is self.hi and o.lo is o.hi:  # points: one product
+            r = self.lo * o.lo
+            return Interval(r, r)
         ps = (self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi)
         return Interval(min(ps), max(ps))
 
@@ -211,6 +220,9 @@ class ExactArith(_Concrete):
             if b.point:
                 raise Undefined("division by zero", eq)
             raise Undecided(f"divisor enclosure contains 0 in Eq {eq}")
+        if b.lo is b.hi:
+            r = 1 / b.lo
+            return a * Interval(r, r)
         inv = Interval(1 / b.hi, 1 / b.lo)
         return a * inv
 
@@ -224,7 +236,7 @@ class ExactArith(_Concrete):
             raise Undecided(f"sqrt argument enclosure straddles 0 in Eq {eq}")
         lo, _ = _isqrt_fraction(a.lo, self.bits)
         _, hi = _isqrt_fraction(a.hi, self.bits)
-        return Interval(lo, hi)
+        return Interval(lo, lo) if lo == hi else Interval(lo, hi)
 
     def lt(self, a: Interval, b: Interval) -> bool:
         a, b = Interval.of(a), Interval.of(b)

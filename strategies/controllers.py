@@ -11,7 +11,7 @@ from .cases import Ctx, Infeasible, plan_for
 from .kinematics import Trajectory
 from .params import DEFAULT, Params
 from .plan import Plan, VehiclePlan
-from .safety import conditions
+from .safety import conditions, traffic_conditions
 from .state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
 
 CONTROLLERS = ("paper", "reference")
@@ -66,18 +66,24 @@ def decide_or_fallback(ar: Arith, P: Params, nb: Neighbourhood, controller: str)
 
 
 def plan(state: MergeState, controller: str, P: Params = DEFAULT, ar: Arith = FLOAT) -> Plan:
-    """The decision for ramp vehicle ``state.R``.
+    """The decision for ramp vehicle ``state.R`` over the whole state.
 
     ``paper`` cooperates with the §3.2.1 vehicle, whatever follows; ``reference`` tries
-    the candidates in the same order and takes the first feasible one, else ``fallback``.
+    the candidates in the same order and takes the first plan that is feasible for its
+    neighbourhood (``decide``, what the shape proofs explore) and keeps the check spacing
+    to every other vehicle of the state (``safety.traffic_conditions``, the pair lemma's
+    premise), else ``fallback``.  No vehicle of ``state.fixed`` is ever p.
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}")
-    cands = candidates(ar, P, state)
+    cands = [p for p in candidates(ar, P, state) if p.id not in state.fixed]
     if not cands:
         return Plan(controller, (), False, note="no mainline vehicle to cooperate with")
     for p in cands if controller == "reference" else cands[:1]:
         result = decide(ar, P, neighbourhood(state, p), controller)
-        if result is not None:
-            return result
+        if result is None:
+            continue
+        if controller == "reference" and not all(c for _, c in traffic_conditions(ar, P, result, state)):
+            continue
+        return result
     return fallback(ar, P, state.R, controller)

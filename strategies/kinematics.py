@@ -65,6 +65,16 @@ class Trajectory:
                 v = v + a * dt
         return out
 
+    def at(self, ar: Arith, t: Num) -> tuple[Num, Num]:
+        """(position, speed) at t, unclamped, as nested ``ite`` over the pieces: branch-free,
+        so over z3 terms it adds no path to explore."""
+        ps = self.pieces(ar)
+        x, v = ps[-1].position(ar, t), ps[-1].speed(ar, t)
+        for p in reversed(ps[:-1]):
+            before = ar.lt(t, p.t1)
+            x, v = ar.ite(before, p.position(ar, t), x), ar.ite(before, p.speed(ar, t), v)
+        return x, v
+
     def breakpoints(self) -> list[Num]:
         return [t for t, _ in self.segments[1:]]
 
@@ -146,18 +156,27 @@ def common(ar: Arith, a0: Num, a1: Num | None, b0: Num, b1: Num | None) -> tuple
     return lo, ar.min(a1, b1)
 
 
-def gaps_hold(
-    ar: Arith, lead: Trajectory, follow: Trajectory, length: Num, lo: Num, hi: Num | None, s: Num
-) -> Bool:
-    """Branch-free: the gap from ``follow`` to ``lead`` stays ≥ s on [lo, hi] (unclamped)."""
-    conds = []
+def windows(ar: Arith, lead: Trajectory, follow: Trajectory, lo: Num, hi: Num | None
+            ) -> list[tuple[Piece, Piece, Num, Num | None, Bool]]:
+    """Per piece pair: (lead piece, follow piece, c0, c1, empty) where [c0, c1] is where
+    both pieces and [lo, hi] meet (c1 None: unbounded) and ``empty`` says it is empty."""
+    out = []
     for pl in lead.pieces(ar):
         for pf in follow.pieces(ar):
             l0, l1 = common(ar, pl.t0, pl.t1, pf.t0, pf.t1)
             c0, c1 = common(ar, l0, l1, lo, hi)
             empty = ar.lt(c1, c0) if c1 is not None else ar.not_(ar.le(c0, c0))
-            conds.append(ar.or_(empty, gap_ge(ar, pl, pf, length, c0, c1, s)))
-    return ar.and_(*conds)
+            out.append((pl, pf, c0, c1, empty))
+    return out
+
+
+def gaps_hold(
+    ar: Arith, lead: Trajectory, follow: Trajectory, length: Num, lo: Num, hi: Num | None, s: Num
+) -> Bool:
+    """Branch-free: the gap from ``follow`` to ``lead`` stays ≥ s on [lo, hi] (unclamped);
+    sound by the pair lemma (``verify.core.pair``)."""
+    return ar.and_(*[ar.or_(empty, gap_ge(ar, pl, pf, length, c0, c1, s))
+                     for pl, pf, c0, c1, empty in windows(ar, lead, follow, lo, hi)])
 
 
 def min_gap(

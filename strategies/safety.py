@@ -9,21 +9,34 @@ it everywhere, so the unclamped ``pieces`` used for the gaps are the physical mo
 from __future__ import annotations
 
 from .arith import Arith, Bool, Num
-from .kinematics import common, gaps_hold
+from .kinematics import Trajectory, common, gaps_hold
 from .params import Params
-from .plan import Plan
+from .plan import Plan, VehiclePlan
+from .state import MergeState
+
+
+def horizon(ar: Arith, P: Params, plan: Plan) -> Num | None:
+    """H = t_merge + plan_hold: the plan hands its vehicles back to their own driving
+    then (Ref-11), and the proofs' post-merge horizon ends there.  None: no merge."""
+    return None if plan.merge_time is None else plan.merge_time + ar.num(P.plan_hold)
 
 
 def occupancy(ar: Arith, P: Params, plan: Plan, vid: str, lane: str) -> tuple[Num, Num | None] | None:
-    """[enter, leave) of ``vid`` in ``lane``, widened by one simulation step on the lane
-    it leaves: a replay executes a lane change at the first step at or after its instant."""
+    """[enter, leave) of ``vid`` in ``lane`` up to the plan's horizon, widened by one
+    simulation step on the lane it leaves: a replay executes a lane change at the first
+    step at or after its instant."""
     vp = plan.vehicle(vid)
-    zero = ar.num(0)
+    H = horizon(ar, P, plan)
     if vp.lane == lane:
-        return (zero, None if vp.lane_change is None else vp.lane_change + ar.num(P.step))
+        return (ar.num(0), H if vp.lane_change is None else vp.lane_change + ar.num(P.step))
     if vp.to_lane == lane:
-        return (vp.lane_change, None)
+        return (vp.lane_change, H)
     return None
+
+
+def stays(vp: VehiclePlan, lane: str) -> bool:
+    """Does ``vp`` still use ``lane`` when the plan ends (a fact of the plan's structure)?"""
+    return (vp.lane == lane and vp.lane_change is None) or vp.to_lane == lane
 
 
 def check_spacing(ar: Arith, P: Params) -> Num:
@@ -62,16 +75,64 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
         vm, xm = plan.v_merge, plan.merge_x
         out.append(("speed.merge", ar.and_(ar.le(ar.num(P.v_min), vm), ar.le(vm, v_max))))
         out.append(("lane.end", ar.and_(ar.le(zero, xm), ar.le(xm + vm * ar.num(P.step), ar.num(P.L_b)))))
-    # Gaps are checked for every t >= 0 under the plan's final speeds, not only until the
-    # plan hands its vehicles back (t_merge + plan_hold): so no planned follower is closing
-    # in on its leader when its own driving takes over, and the proofs' horizon is covered.
+    # Gaps are checked up to the hand-over H (the proofs' horizon), and every pair that
+    # both vehicles still share then must be recoverable there: the plan hands IDM a state
+    # of the proofs' domain.  A bounded interval, not "every t >= 0 under the final
+    # speeds": plans that make final speeds equal on purpose (Ref-5/6) would otherwise be
+    # decided by the rounding of a zero closing speed, differently over floats and exactly.
+    H = horizon(ar, P, plan)
     for lane, lead, follow in lane_pairs(plan):
-        oa, ob = occupancy(ar, P, plan, lead, lane), occupancy(ar, P, plan, follow, lane)
-        lo, hi = common(ar, *oa, *ob)  # type: ignore[misc]
         lv, fv = plan.vehicle(lead), plan.vehicle(follow)
-        ok = gaps_hold(ar, lv.traj, fv.traj, ar.num(P.types[lv.vtype].length), lo, hi, check_spacing(ar, P))
-        nonempty = ar.lt(lo, hi) if hi is not None else ar.le(lo, lo)
-        out.append((f"gap:{lane}:{follow}->{lead}", ar.or_(ar.not_(nonempty), ok)))
+        out.append((f"gap:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane)))
+        if H is not None and stays(lv, lane) and stays(fv, lane):
+            out.append((f"handover:{lane}:{follow}->{lead}", handover(ar, P, lv, fv, H)))
+    return out
+
+
+def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str) -> Bool:
+    """``fv`` keeps the check spacing behind ``lv`` wherever both are in ``lane`` (closed
+    form); a vehicle outside the plan is in ``lane`` throughout."""
+    def occ(v: VehiclePlan) -> tuple[Num, Num | None]:
+        o = occupancy(ar, P, plan, v.id, lane) if v.id in plan.ids else None
+        return o if o is not None else (ar.num(0), None)
+
+    lo, hi = common(ar, *occ(lv), *occ(fv))
+    ok = gaps_hold(ar, lv.traj, fv.traj, ar.num(P.types[lv.vtype].length), lo, hi, check_spacing(ar, P))
+    nonempty = ar.lt(lo, hi) if hi is not None else ar.le(lo, lo)
+    return ar.or_(ar.not_(nonempty), ok)
+
+
+def handover(ar: Arith, P: Params, lv: VehiclePlan, fv: VehiclePlan, H: Num) -> Bool:
+    """At the hand-over H the follower can still keep S_safe braking at its decel
+    (``recoverable``, what the domain demands of an initial state)."""
+    (xl, vl), (xf, vf) = lv.traj.at(ar, H), fv.traj.at(ar, H)
+    gap = xl - ar.num(P.types[lv.vtype].length) - xf
+    return recoverable(ar, P, gap, vf - vl, ar.num(P.types[fv.vtype].decel))
+
+
+def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> list[tuple[str, Bool]]:
+    """The plan against the whole state: every planned vehicle against every vehicle the
+    plan leaves out that shares a lane with it (at its speed, in its lane: the constant
+    model), ahead or behind — whichever is ahead at the start of their common interval,
+    the gap check includes that instant, so one of the two orders must hold throughout.
+    A plan that includes a vehicle no plan may include (``state.fixed``) fails."""
+    planned = set(plan.ids)
+    out: list[tuple[str, Bool]] = [(f"fixed:{v}", False) for v in sorted(planned & state.fixed)]
+    H = horizon(ar, P, plan)
+    lanes = {"outer": state.outer, "inner": state.inner}
+    for vp in plan.vehicles:
+        for lane, traffic in lanes.items():
+            if occupancy(ar, P, plan, vp.id, lane) is None:
+                continue
+            for u in traffic:
+                if u.id in planned:
+                    continue
+                up = VehiclePlan(u.id, u.vtype, lane, Trajectory.constant(ar, u.x, u.v))
+                ahead = [pair_holds(ar, P, plan, up, vp, lane), pair_holds(ar, P, plan, vp, up, lane)]
+                if H is not None and stays(vp, lane):
+                    ahead = [ar.and_(ahead[0], handover(ar, P, up, vp, H)),
+                             ar.and_(ahead[1], handover(ar, P, vp, up, H))]
+                out.append((f"traffic:{lane}:{vp.id}~{u.id}", ar.or_(*ahead)))
     return out
 
 
