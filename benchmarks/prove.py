@@ -1,11 +1,14 @@
 """Proof timings on this machine.
 
     .venv/bin/python benchmarks/prove.py [--shapes 0-8,12] [--workers 2] [--skip-paper]
+                                         [--agreement N]
 
 ``reference``: the time of each obligation (summed over its instances, on every path
 and shape) and the wall-clock total of ``prove("reference")`` — the full run by
 default.  ``paper``: for each (obligation, path), the wall-clock time from the start
 until its first confirmed counterexample (shapes in order, one process).
+``--agreement N`` (default 100000): float against exact ``plan()`` on N seeded random
+whole states (``verify.agreement``), the disagreement rate and its unsafe part.
 Solver times depend on load: say how busy the machine was when quoting them.
 """
 
@@ -87,6 +90,17 @@ def paper(idx: list[int]) -> None:
     print(f"  total wall {time.perf_counter() - t0:.1f} s")
 
 
+def agreement(n: int, workers: int) -> None:
+    from verify.agreement import measure
+
+    t0 = time.perf_counter()
+    d = measure(n, 0, workers).describe()
+    print(f"float vs exact plan() on {d['in_domain']} whole states in the domain (of {d['states']} drawn): "
+          f"{d['disagree']} disagree ({100 * d['disagreement_rate']:.4f}%), {d['unsafe']} in the unsafe "
+          f"direction, {d['undecided']} undecided; reference cooperates in {100 * d['cooperation_rate']:.1f}%"
+          f"  ({time.perf_counter() - t0:.0f} s)")
+
+
 def main(argv: list[str] | None = None) -> int:
     from verify.domain import shapes
 
@@ -95,11 +109,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-paper", action="store_true")
     ap.add_argument("--skip-reference", action="store_true")
+    ap.add_argument("--agreement", type=int, default=100_000, metavar="N", help="0: skip")
     args = ap.parse_args(argv)
     idx = parse_shapes(args.shapes, len(shapes()))
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if not args.skip_reference:
         reference(idx, args.workers)
+    if args.agreement:
+        agreement(args.agreement, args.workers)
     if not args.skip_paper:
         paper(idx)
     return 0

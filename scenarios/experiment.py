@@ -81,11 +81,9 @@ from scenarios.replay import (
     LC_MODE_PLAN,
     SPEED_MODE_DEFAULT,
     SPEED_MODE_PLAN,
-    _complete_lane_change,
-    _Track,
-    _tracks,
     sumo_options,
 )
+from scenarios.replay_tracks import Track, complete_lane_change, tracks
 from scenarios.traffic import Demand, demand_xml, departures
 from strategies.arith import FLOAT, Undefined
 from strategies.cases import Ctx, Infeasible, plan_for
@@ -384,7 +382,7 @@ class Preemptive:
         self.length = {k: float(v.length) for k, v in P.types.items()}
         self.decel = {k: float(v.decel) for k, v in P.types.items()}
         self.tau = float(P.idm_tau)
-        self.tracks: dict[str, _Track] = {}
+        self.tracks: dict[str, Track] = {}
         self.owner: dict[str, _Active] = {}
         self.active: list[_Active] = []
         self.next_ask: dict[str, float] = {}
@@ -579,7 +577,7 @@ class Preemptive:
                 gone.append(vid)  # left the network: no plan controls it any more
                 continue
             if tr.requested and not tr.changed:
-                _complete_lane_change(veh_api, self.geo, self._m, tr, r)  # type: ignore[arg-type]
+                complete_lane_change(veh_api, self.geo, self._m.lane_map, tr, r)
             li, off = lane_map[r[_LANE]]
             d = abs(r[_POS] + off - tr.px[min(k - tr.k0, len(tr.px) - 1)])
             if d > self.stats.max_divergence_m:
@@ -757,7 +755,7 @@ class Preemptive:
 
     def _adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int) -> _Active:
         release = t + _last(p, self.P) + RELEASE_AFTER
-        new = _tracks(p, t, self.v_max, (k, math.ceil(release / self.dt) + 2, self.dt))
+        new = tracks(p, t, self.v_max, (k, math.ceil(release / self.dt) + 2, self.dt))
         act = _Active(R, p, set(new), t, release, release)
         for vid, tr in new.items():
             tr.k0 = k  # sample index 0 is the decision step

@@ -79,16 +79,6 @@ def replay_files(
     return out
 
 
-# scenarios/experiment.py (not this module's owner's file) still imports these under
-# their old private names; they stay until it moves to Track, tracks, complete_lane_change.
-_Track = Track
-_tracks = tracks
-
-
-def _complete_lane_change(veh_api: Any, geo: Any, m: Any, tr: Track, r: dict[int, Any]) -> None:
-    complete_lane_change(veh_api, geo, m.lane_map, tr, r)
-
-
 __all__ = [
     "CONTROLLERS",
     "FORMAT",

@@ -22,6 +22,11 @@ from .params import Params
 from .plan import Plan, VehiclePlan
 from .state import Neighbourhood, Vehicle, ramp_arrival, t_normal
 
+#: SPEC §2 case ids, in the order reports list them (``gap.accept`` is not built yet).
+CASE_IDS = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader", "gap.lead_accel",
+            "gap.follow_decel", "gap.both", "adjust.p", "ramp.adjust", "ramp.follow_decel",
+            "catcat.ramp_adjust", "cav.ramp_adjust", "fallback")
+
 
 class Infeasible(Exception):
     """``reference`` found this case path infeasible for this p (a checked condition failed)."""
@@ -53,6 +58,11 @@ class Ctx:
     def S(self) -> Num:
         """S_safe of Eq (1) in the formulas; Ref-10: reference plans to S_safe + plan_margin."""
         return self.c(self.P.S_safe + (self.P.plan_margin if self.sound else 0))
+
+    @property
+    def tie(self) -> Num:
+        """Ref-13: the margin by which reference orders final speeds it makes equal."""
+        return self.c(self.P.speed_order if self.sound else 0)
 
     def half(self, v: Num) -> Num:
         return v * self.c(Fraction(1, 2))
@@ -144,7 +154,7 @@ def lane_change(x: Ctx, nb: Neighbourhood) -> Plan:
             # Eq (4): a_decel^{q+1} >= 2 (v_{q+1} t − v_p t − S_{q+1} + S_p + L_CAV + S_safe) / t².
             d = ar.div(2 * (qp1.v * t_lc - p.v * t_lc + qp1.x + S_p + x.length(p) + S), t_lc * t_lc, "(4)")
             if x.sound:  # Ref-2: q+1 ends no faster than p, and never "decelerates" negatively
-                d = ar.max(ar.max(d, ar.div(qp1.v - p.v, t_lc, "(4)")), zero)
+                d = ar.max(ar.max(d, ar.div(qp1.v - p.v + x.tie, t_lc, "(4)")), zero)
             traj = x.accel_for(qp1, -d, t_lc)
         vehicles.append(planned(qp1, "inner", traj))
     if q is not None:
@@ -157,7 +167,7 @@ def lane_change(x: Ctx, nb: Neighbourhood) -> Plan:
             # Eq (6): a_accel^q >= 2 (S_q + S_safe + L_CAV − S_p + (v_p − v_q) t) / t².
             a = ar.div(2 * (-q.x + S + x.length(q) - S_p + (p.v - q.v) * t_lc), t_lc * t_lc, "(6)")
             if x.sound:  # Ref-3: q ends no slower than p, so p cannot close on it later
-                a = ar.max(ar.max(a, ar.div(p.v - q.v, t_lc, "(6)")), zero)
+                a = ar.max(ar.max(a, ar.div(p.v + x.tie - q.v, t_lc, "(6)")), zero)
             traj = x.accel_for(q, a, t_lc)
         vehicles.append(planned(q, "inner", traj))
     vehicles.append(planned(p, "outer", x.const(p), t_lc, "inner"))
@@ -195,7 +205,7 @@ def merge_gap(x: Ctx, nb: Neighbourhood, vehicles: list[VehiclePlan]) -> Plan:
             # ΔS further within t_r at constant acceleration takes a = 2 ΔS / t_r².
             a = ar.div(2 * dS, t_r * t_r, "(9)") if x.sound else ar.div(dS, t_r, "(9)")
         if x.sound:  # Ref-5: p−1 ends no slower than R, so R cannot close on it after t_merge
-            a = ar.max(a, ar.div(p.v - pm1.v, t_r, "(9)"))
+            a = ar.max(a, ar.div(p.v + x.tie - pm1.v, t_r, "(9)"))
         vehicles.append(planned(pm1, "outer", x.accel_for(pm1, a, t_r)))
     if pp1 is not None:
         d = zero
@@ -203,7 +213,7 @@ def merge_gap(x: Ctx, nb: Neighbourhood, vehicles: list[VehiclePlan]) -> Plan:
             dS = S - S_follow  # Eq (10); Eq (12) as printed: a = ΔS / t_r (Ref-4)
             d = ar.div(2 * dS, t_r * t_r, "(12)") if x.sound else ar.div(dS, t_r, "(12)")
         if x.sound:  # Ref-5: p+1 ends no faster than R
-            d = ar.max(d, ar.div(pp1.v - p.v, t_r, "(12)"))
+            d = ar.max(d, ar.div(pp1.v - p.v + x.tie, t_r, "(12)"))
         vehicles.append(planned(pp1, "outer", x.accel_for(pp1, -d, t_r)))
     vehicles.append(planned(R, "ramp", x.ramp_profile(R, t_n, x.accel(R), t_r), t_r, "outer"))
     return finish(x, nb, vehicles, t_r, x_m, p.v, outer=(pm1, p, R, pp1), inner=(nb.q, p, nb.qp1))
@@ -243,12 +253,12 @@ def adjust_p(x: Ctx, nb: Neighbourhood) -> Plan:
     # Eq (23): a_p >= 2 (x_R(t_merge) + S_safe + L_CAV − x_p − v_p t_r) / t_r²; take the minimum.
     a_p = ar.div(2 * (x_m + S + x.length(p) - p.x - p.v * t_r), t_r * t_r, "(23)")
     if x.sound:  # Ref-6: with Eq (17), p ends no slower than R
-        a_p = ar.max(a_p, ar.div(v_merge - p.v, t_r, "(17)"))
+        a_p = ar.max(a_p, ar.div(v_merge + x.tie - p.v, t_r, "(17)"))
     vehicles = [planned(p, "outer", x.accel_for(p, a_p, t_r))]
     if pp1 is not None:
         traj = x.const(pp1)
         if x.sound:  # Ref-6: p+1 ends no faster than R
-            traj = x.accel_for(pp1, -ar.max(ar.div(pp1.v - v_merge, t_r, "(20)"), zero), t_r)
+            traj = x.accel_for(pp1, -ar.max(ar.div(pp1.v - v_merge + x.tie, t_r, "(20)"), zero), t_r)
         vehicles.append(planned(pp1, "outer", traj))
     if nb.pm1 is not None and x.sound:
         vehicles.append(planned(nb.pm1, "outer", x.const(nb.pm1)))  # Ref-7: p must not reach p−1
@@ -269,22 +279,23 @@ def ramp_adjust(x: Ctx, nb: Neighbourhood, case: str) -> Plan:
     v0 = R.v
     x_s = ar.max(R.x, zero)
     t_n = t_normal(ar, R)
+    v_R = p.v - x.tie  # Ref-13: R ends a margin slower than the p it follows (paper: v_p)
     # Eq (27)/(32): a' <= (v_p − v0)² / (2 (S_safe + L_p − x_p − v_p |x_R|/v0)).
     D = S + x.length(p) + x_s - p.x - p.v * t_n
     if x.sound:
         # Ref-8: R must really accelerate (v_p > v0) for Eq (24)–(25) to describe it; for
         # D <= 0 every a' keeps the gap to p (the printed bound is then negative or
         # undefined); a' never exceeds R's maximum acceleration.
-        x.require(ar.lt(v0, p.v), "v_p > v0")
+        x.require(ar.lt(v0, v_R), "v_p > v0")
         a_max = x.accel(R)
         if ar.decide(ar.lt(zero, D), "ramp.D>0"):
-            a_adj = ar.min(ar.div((p.v - v0) * (p.v - v0), 2 * D, "(27)"), a_max)
+            a_adj = ar.min(ar.div((v_R - v0) * (v_R - v0), 2 * D, "(27)"), a_max)
         else:
             a_adj = a_max
     else:
         a_adj = ar.div((p.v - v0) * (p.v - v0), 2 * D, "(27)")  # the largest a' allowed
-    x_m = x_s + ar.div(p.v * p.v - v0 * v0, 2 * a_adj, "(24)")
-    t_r = t_n + ar.div(p.v - v0, a_adj, "(25)")
+    x_m = x_s + ar.div(v_R * v_R - v0 * v0, 2 * a_adj, "(24)")
+    t_r = t_n + ar.div(v_R - v0, a_adj, "(25)")
     vehicles = [planned(p, "outer", x.const(p))]
     if pp1 is not None:
         S_follow = x_m - (pp1.x + pp1.v * t_r) - x.length(R)  # Eq (29) at original speed
@@ -294,12 +305,12 @@ def ramp_adjust(x: Ctx, nb: Neighbourhood, case: str) -> Plan:
             # Eq (30): a_decel^{p+1} >= 2 (S_safe + L_R + x_{p+1} + v_{p+1} t_r − x_R(t_merge)) / t_r².
             d = ar.div(2 * (S + x.length(R) + pp1.x + pp1.v * t_r - x_m), t_r * t_r, "(30)")
         if x.sound:  # Ref-5: p+1 ends no faster than R
-            d = ar.max(d, ar.div(pp1.v - p.v, t_r, "(30)"))
+            d = ar.max(d, ar.div(pp1.v - v_R + x.tie, t_r, "(30)"))
         vehicles.append(planned(pp1, "outer", x.accel_for(pp1, -d, t_r)))
     if nb.pm1 is not None and x.sound:
         vehicles.append(planned(nb.pm1, "outer", x.const(nb.pm1)))  # Ref-7: p must not reach p−1
     vehicles.append(planned(R, "ramp", x.ramp_profile(R, t_n, a_adj, t_r), t_r, "outer"))
-    return finish(x, nb, vehicles, t_r, x_m, p.v, outer=(nb.pm1, p, R, pp1), inner=())
+    return finish(x, nb, vehicles, t_r, x_m, v_R, outer=(nb.pm1, p, R, pp1), inner=())
 
 
 # --------------------------------------------------------------------------------------

@@ -106,10 +106,12 @@ def in_domain(state: MergeState, P: Params = DEFAULT, dom: Domain | None = None)
     def exact(v: Vehicle) -> Vehicle:
         return Vehicle(v.id, v.vtype, v.lane, ar.num(F(v.x)), ar.num(F(v.v)))
 
-    st = MergeState(exact(state.R), tuple(map(exact, state.outer)), tuple(map(exact, state.inner)))
+    st = MergeState(exact(state.R), tuple(map(exact, state.outer)), tuple(map(exact, state.inner)),
+                    state.fixed)
     try:
         if not all(state_conditions(ar, st, P)):
             return False
-        return all(all(conditions(ar, neighbourhood(st, p), dom, P)) for p in candidates(ar, P, st))
+        return all(all(conditions(ar, neighbourhood(st, p), dom, P))
+                   for p in candidates(ar, P, st) if p.id not in st.fixed)
     except (Undecided, ArithmeticError):
         return False

@@ -56,6 +56,11 @@ class Params:
     # ``reference`` plans every gap to S_safe + plan_margin and is proved against S_safe:
     # the margin absorbs the replay's tracking error (SUMO-NOTES: ~1 mm over 30 s).
     plan_margin: F = F(5, 100)
+    # Ref-13: where ``reference`` orders two final speeds on purpose (a follower ends no
+    # faster than its leader, Ref-2/3/5/6, R no faster than a held p), it orders them by
+    # this much, so that float rounding (~1e-14 m/s) cannot reverse the order that the
+    # exact arithmetic of the proofs sees, and the plan check decides alike in both.
+    speed_order: F = F(1, 10**6)
     # How long after t_merge a plan keeps its vehicles; then they return to their own
     # driving (IDM).  The proofs' post-merge horizon (``verify.domain.Domain``).
     plan_hold: F = F(30)

@@ -22,20 +22,19 @@ def horizon(ar: Arith, P: Params, plan: Plan) -> Num | None:
 
 
 def occupancy(ar: Arith, P: Params, plan: Plan, vid: str, lane: str) -> tuple[Num, Num | None] | None:
-    """[enter, leave) of ``vid`` in ``lane`` up to the plan's horizon, widened by one
+    """[enter, leave) of ``vid`` in ``lane`` (leave None: for good), widened by one
     simulation step on the lane it leaves: a replay executes a lane change at the first
     step at or after its instant."""
     vp = plan.vehicle(vid)
-    H = horizon(ar, P, plan)
     if vp.lane == lane:
-        return (ar.num(0), H if vp.lane_change is None else vp.lane_change + ar.num(P.step))
+        return (ar.num(0), None if vp.lane_change is None else vp.lane_change + ar.num(P.step))
     if vp.to_lane == lane:
-        return (vp.lane_change, H)
+        return (vp.lane_change, None)
     return None
 
 
 def stays(vp: VehiclePlan, lane: str) -> bool:
-    """Does ``vp`` still use ``lane`` when the plan ends (a fact of the plan's structure)?"""
+    """Does ``vp`` still use ``lane`` at the hand-over (a fact of the plan's structure)?"""
     return (vp.lane == lane and vp.lane_change is None) or vp.to_lane == lane
 
 
@@ -75,28 +74,28 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
         vm, xm = plan.v_merge, plan.merge_x
         out.append(("speed.merge", ar.and_(ar.le(ar.num(P.v_min), vm), ar.le(vm, v_max))))
         out.append(("lane.end", ar.and_(ar.le(zero, xm), ar.le(xm + vm * ar.num(P.step), ar.num(P.L_b)))))
-    # Gaps are checked up to the hand-over H (the proofs' horizon), and every pair that
-    # both vehicles still share then must be recoverable there: the plan hands IDM a state
-    # of the proofs' domain.  A bounded interval, not "every t >= 0 under the final
-    # speeds": plans that make final speeds equal on purpose (Ref-5/6) would otherwise be
-    # decided by the rounding of a zero closing speed, differently over floats and exactly.
-    H = horizon(ar, P, plan)
+    # Between planned vehicles gaps are checked for every t >= 0 under the plan's final
+    # speeds, not only until the hand-over (t_merge + plan_hold): so no planned follower is
+    # closing in on its leader when its own driving takes over.  Final speeds the plan
+    # orders on purpose are ordered with a margin (Ref-13), so the test of the unbounded
+    # tail is not decided by rounding.
     for lane, lead, follow in lane_pairs(plan):
         lv, fv = plan.vehicle(lead), plan.vehicle(follow)
-        out.append((f"gap:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane)))
-        if H is not None and stays(lv, lane) and stays(fv, lane):
-            out.append((f"handover:{lane}:{follow}->{lead}", handover(ar, P, lv, fv, H)))
+        out.append((f"gap:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane, None)))
     return out
 
 
-def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str) -> Bool:
-    """``fv`` keeps the check spacing behind ``lv`` wherever both are in ``lane`` (closed
-    form); a vehicle outside the plan is in ``lane`` throughout."""
+def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
+               H: Num | None) -> Bool:
+    """``fv`` keeps the check spacing behind ``lv`` wherever both are in ``lane`` until H
+    (None: for good), in closed form; a vehicle outside the plan is in ``lane`` throughout."""
     def occ(v: VehiclePlan) -> tuple[Num, Num | None]:
         o = occupancy(ar, P, plan, v.id, lane) if v.id in plan.ids else None
         return o if o is not None else (ar.num(0), None)
 
     lo, hi = common(ar, *occ(lv), *occ(fv))
+    if H is not None:
+        hi = H if hi is None else ar.min(hi, H)
     ok = gaps_hold(ar, lv.traj, fv.traj, ar.num(P.types[lv.vtype].length), lo, hi, check_spacing(ar, P))
     nonempty = ar.lt(lo, hi) if hi is not None else ar.le(lo, lo)
     return ar.or_(ar.not_(nonempty), ok)
@@ -128,7 +127,9 @@ def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> l
                 if u.id in planned:
                     continue
                 up = VehiclePlan(u.id, u.vtype, lane, Trajectory.constant(ar, u.x, u.v))
-                ahead = [pair_holds(ar, P, plan, up, vp, lane), pair_holds(ar, P, plan, vp, up, lane)]
+                # Until the hand-over H only: traffic outside the plan is IDM's afterwards,
+                # and the pair must be recoverable then (the domain's initial condition).
+                ahead = [pair_holds(ar, P, plan, up, vp, lane, H), pair_holds(ar, P, plan, vp, up, lane, H)]
                 if H is not None and stays(vp, lane):
                     ahead = [ar.and_(ahead[0], handover(ar, P, up, vp, H)),
                              ar.and_(ahead[1], handover(ar, P, vp, up, H))]

@@ -142,6 +142,9 @@ def _fake_replay(monkeypatch: pytest.MonkeyPatch, verdicts: dict[str, str]) -> l
                     "collisions": [],
                     "gap_violations": [],
                     "emergency_braking": [],
+                    "decisions": [{"t": 0.0, "vehicle": "R", "path": ["lc.direct", "gap.ok"],
+                                   "in_domain": True}],
+                    "shield": [],
                     "plan_divergence_m": 0.004,
                     "expect": scn.expect.get(controller),
                     "source": p,
@@ -192,6 +195,7 @@ def test_replay_json_is_spec_keys_only(
     doc = json.loads(text)
     assert isinstance(doc, dict) and list(doc)[0] == "format" and list(doc)[-1] == "plan_divergence_m"
     assert "expect" not in doc and "source" not in doc
+    assert doc["decisions"][0]["in_domain"] is True and doc["shield"] == []  # SPEC §5 (2026-12-16)
     assert text.endswith("}\n")
     # A directory may expand to several files: always a list.
     assert main(["replay", "--json", str(tmp_path)]) == 0

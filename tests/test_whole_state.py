@@ -98,7 +98,8 @@ def violations(state: MergeState) -> tuple[bool, list[str]]:
     for vp in pl.vehicles:
         segs = [(exact(t), exact(a)) for t, a in vp.traj.segments]
         tc = exact(vp.lane_change) if vp.lane_change is not None else None
-        occ = [(vp.lane, F(0), tc if tc is not None else H)] + ([(vp.to_lane, tc, H)] if tc is not None else [])
+        occ = [(vp.lane, F(0), tc if tc is not None else H)]
+        occ += [(vp.to_lane, tc, H)] if tc is not None else []
         assert all(exact(v) >= 0 for v in [vp.traj.v0] + [p.v for p in vp.traj.pieces(EX)]), vp.id
         rows.append((vp.id, vp.vtype, True, motion(exact(vp.traj.x0), exact(vp.traj.v0), segs),
                      [t for t, _ in segs], occ))

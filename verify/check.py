@@ -20,11 +20,13 @@ from scenarios.files import collect
 from strategies.params import DEFAULT
 
 from . import report_md
+from .agreement import measure
 from .corners import corners, report, write_scenarios
 from .domain import Domain
 from .prove import prove
 
 CORPUS = Path("scenarios/corpus")
+AGREEMENT_STATES = 2_000  # benchmarks/prove.py runs 10^5
 REPORTS = Path("reports")
 
 
@@ -96,8 +98,17 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
         replays["corpus"][ctl] = replay_files(corpus, ctl, _bar(f"corpus with {ctl}")) if corpus else []
     timings["replay_s"] = round(time.perf_counter() - t0, 1)
 
-    _say("[4/4] writing reports")
+    _say("[4/4] float against exact decisions, writing reports")
+    t0 = time.perf_counter()
+    agree = measure(AGREEMENT_STATES, seed).describe()
+    timings["agreement_s"] = round(time.perf_counter() - t0, 1)
     result = assemble(proof, found, replays, timings)
+    result["agreement"] = agree
+    if agree["unsafe"] or agree["disagreement_rate"] > 0.001:
+        result["verdict"]["shortfalls"].append(
+            f"float and exact plan() disagree on {agree['disagree']} of {agree['in_domain']} states "
+            f"({agree['unsafe']} in the unsafe direction)")
+        result["verdict"]["ok"] = False
     if sel:
         short = f"partial run: {len(todo)} of {len(shapes())} shapes proved"
         result["verdict"]["shortfalls"].insert(0, short)
@@ -130,7 +141,10 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
     import libsumo
 
     short: list[str] = []
+    genuine_witnesses(proof, replays["witnesses"]["reference"])
     s = proof["summary"]
+    short += [f"lemma {e['id']} ({e['detail']}): {e['status']}" for e in proof.get("lemmas", [])
+              if e["status"] != "proved"]
     if s["counterexample"] or s["unknown"]:
         short.append(f"reference proof: {s['counterexample']} counterexample, {s['unknown']} unknown")
     if found["reference"]["obligations"]:
@@ -164,6 +178,22 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
                         1 for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"),
                     "corner_states": len(replays["corners"].get("reference", []))},
     }
+
+
+def genuine_witnesses(proof: dict, replays: list[dict]) -> None:
+    """A vacuity witness counts only if its SUMO replay takes its case in the first
+    decision; otherwise that case's vacuity is ``unknown`` (the summary follows)."""
+    first = {r["scenario"]: (r.get("decisions") or [{"path": []}])[0]["path"] for r in replays}
+    for e in proof["obligations"]:
+        w = e.get("counterexample")
+        if e["id"] != "vacuity" or e["status"] != "proved" or w is None or w["name"] not in first:
+            continue
+        if e["path"][0] not in first[w["name"]]:
+            e["status"] = "unknown"
+            e["note"] = (f"the witness's replay in SUMO decides {first[w['name']]}, "
+                         f"not a path through {e['path'][0]}")
+    for k in ("proved", "counterexample", "unknown"):
+        proof["summary"][k] = sum(1 for e in proof["obligations"] if e["status"] == k)
 
 
 def _sumo_version(libsumo) -> str:  # noqa: ANN001

@@ -15,37 +15,15 @@ from collections.abc import Callable, Sequence
 from typing import Any, TextIO
 
 from scenarios.errors import InputError
+from strategies.cases import CASE_IDS
+from strategies.controllers import CONTROLLERS as PLANNERS
 
-CONTROLLERS = ("paper", "reference", "none")
+from .obligations import OBLIGATIONS
+
 # `none` is SUMO's IDM + LC2013: it has no plan to prove or falsify.
-PLANNING_CONTROLLERS = ("paper", "reference")
-CASES = (
-    "lc.direct",
-    "lc.rear_yields",
-    "lc.front_speeds",
-    "gap.ok",
-    "gap.no_leader",
-    "gap.lead_accel",
-    "gap.follow_decel",
-    "gap.both",
-    "adjust.p",
-    "ramp.adjust",
-    "ramp.follow_decel",
-    "catcat.ramp_adjust",
-    "cav.ramp_adjust",
-    "fallback",
-)
-OBLIGATIONS = (
-    "gap.merge",
-    "gap.lane_change",
-    "gap.continuous",
-    "actuation",
-    "speed",
-    "lane.end",
-    "defined",
-    "coverage",
-    "vacuity",
-)
+PLANNING_CONTROLLERS = PLANNERS
+CONTROLLERS = (*PLANNERS, "none")
+CASES = CASE_IDS
 # SPEC §5 keys, in SPEC order: `--json` prints exactly these.
 REPLAY_KEYS = (
     "format",
@@ -61,6 +39,8 @@ REPLAY_KEYS = (
     "collisions",
     "gap_violations",
     "emergency_braking",
+    "decisions",
+    "shield",
     "plan_divergence_m",
 )
 PROGRESS_THRESHOLD = 5

@@ -11,10 +11,12 @@ from fractions import Fraction
 
 import z3
 
+from strategies.cases import CASE_IDS
 from strategies.controllers import decide_or_fallback
 from strategies.params import DEFAULT, Params
 
 from . import recheck
+from .core import pair
 from .counterexample import scenario, size
 from .domain import Domain, Shape, shapes
 from .engine import (
@@ -30,9 +32,6 @@ from .engine import (
 )
 from .symbolic import PathResult
 
-CASE_IDS = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader", "gap.lead_accel",
-            "gap.follow_decel", "gap.both", "adjust.p", "ramp.adjust", "ramp.follow_decel",
-            "catcat.ramp_adjust", "cav.ramp_adjust", "fallback")
 RANK = {"proved": 0, "unknown": 1, "counterexample": 2}
 
 
@@ -85,13 +84,13 @@ def _all_witnesses(controller: str, dom: Domain, P: Params, results: list[ShapeR
 
 
 def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeResult,
-                       missing: set[str], n: int = 400, seed: int = 0) -> None:
+                       missing: set[str], n: int = 2000, seed: int = 0) -> None:
     """Witnesses are states, however found: seeded random states of the domain box,
     run through the controller over floats, then — for a path with a missing case —
     confirmed like any other witness (exactly inside the domain, exact run takes the
-    path).  A state where ``plan`` itself — what a SUMO replay runs — takes the path is
-    preferred; another one is kept only if sampling finds none.  z3 is asked only for
-    what sampling misses."""
+    path).  Only a state where ``plan`` itself — what a SUMO replay runs — takes the path
+    is a witness: a state that only ``decide`` for the shape's p takes says nothing about
+    what runs.  z3 is asked only for what sampling misses."""
     import random
 
     from strategies.arith import FLOAT, Undefined
@@ -104,7 +103,6 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
     for nm in names:
         if not nm.startswith("R."):
             box[nm] = dom.main_x if nm.endswith(".x") else dom.main_v
-    spare: dict[str, dict[str, Fraction]] = {}
     for _ in range(n):
         if not missing - set(res.witnesses):
             break
@@ -122,12 +120,9 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
             continue
         if any(c in missing and c not in res.witnesses for c in path) and recheck.takes_path(
                 controller, shape, values, P, path):
-            into = res.witnesses if recheck.plan_takes(controller, shape, values, P, path) else spare
-            for c in path:
-                into.setdefault(c, values)
-    for c, values in spare.items():
-        if c in missing:
-            res.witnesses.setdefault(c, values)
+            if recheck.plan_takes(controller, shape, values, P, path):
+                for c in path:
+                    res.witnesses.setdefault(c, values)
 
 
 def _witnesses(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeResult, solver: Solver,
@@ -154,7 +149,7 @@ def _witness(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeRe
     if r != "sat" or m is None:
         return False
     for values in candidates(m, names):
-        if in_domain(shape, dom, P, values) and recheck.takes_path(controller, shape, values, P, path):
+        if in_domain(shape, dom, P, values) and recheck.plan_takes(controller, shape, values, P, path):
             for c in path:
                 res.witnesses.setdefault(c, values)
             return True
@@ -185,7 +180,22 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
     if only is None or "vacuity" in only:
         _all_witnesses(controller, dom, P, results, timeout_ms)
     report = assemble(controller, dom, P, results, case, obligation, time.perf_counter() - t0)
+    if controller == "reference" and obligation is None:
+        # What carries the shape proofs to whole states (README, "Whole states").
+        report["lemmas"] = pair.prove_all(P)
     return report, results
+
+
+def applicable(path: tuple[str, ...], only: str | None) -> list[str]:
+    """The obligations every path of this kind must have been checked for (SPEC §3)."""
+    if not path:
+        return []
+    obs = ["speed", "lane.end"]
+    if path != ("fallback",):  # the fallback plan moves R alone, on the ramp: no pair to check
+        obs += ["gap.merge", "gap.continuous"]
+    if path[0].startswith("lc."):
+        obs.append("gap.lane_change")
+    return [o for o in obs if only in (None, o)]
 
 
 def assemble(controller: str, dom: Domain, P: Params, results: list[ShapeResult], case: str | None,
@@ -207,6 +217,13 @@ def assemble(controller: str, dom: Domain, P: Params, results: list[ShapeResult]
                 cand = (size(f.values), f)
                 if e["_best"] is None or cand[0] < e["_best"][0]:
                     e["_best"] = cand
+    # An obligation that applies to an explored path but produced no instance is unknown,
+    # not absent: a verifier that stops stating a check must not read as a clean table.
+    for path in {p for ob, p in agg if ob == "actuation"}:  # paths with a plan to check
+        for ob in applicable(path, obligation):
+            agg.setdefault((ob, path), {"id": ob, "path": list(path), "status": "unknown", "seconds": 0.0,
+                                        "counterexample": None, "instances": 0, "_best": None,
+                                        "note": "applies to this path, but no instance was checked"})
     entries = []
     for (ob, path), e in sorted(agg.items(), key=lambda kv: (kv[0][1], kv[0][0])):
         best = e.pop("_best")
@@ -218,6 +235,7 @@ def assemble(controller: str, dom: Domain, P: Params, results: list[ShapeResult]
                 f"{'n/a' if f.margin is None else f'{f.margin:.4f} m'}; {f.note}; shape {f.shape.key}",
                 f.shape, f.values)  # type: ignore[arg-type]
         e["seconds"] = round(e["seconds"], 3)
+        e["traffic"] = "constant"
         entries.append(e)
     if obligation in (None, "coverage") and not case:
         errs = [f"{r.shape.key}: {e}" for r in results for e in r.errors]
@@ -260,7 +278,8 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
         print_json(report)
     else:
         print_text(report)
-    return 0 if report["summary"]["proved"] == len(report["obligations"]) else 1
+    lemmas_ok = all(e["status"] == "proved" for e in report.get("lemmas", []))
+    return 0 if report["summary"]["proved"] == len(report["obligations"]) and lemmas_ok else 1
 
 
 def print_text(report: dict) -> None:

@@ -79,6 +79,14 @@ def verification(result: dict) -> str:
             mg = r.get("min_gap") or {}
             lines.append(f"| {r['scenario']} | {ctl} | {' > '.join(r['path'])} | {r['verdict']} | "
                          f"{r.get('expect') or '—'} | {mg.get('value')} |")
+    ag = result.get("agreement")
+    if ag:
+        lines += ["", "## Does SUMO take the decision the proofs are about?", "",
+                  f"`plan()` over floats against exact rationals on {ag['in_domain']} seeded random whole "
+                  f"states of the domain (up to 10 vehicles per lane): {ag['disagree']} disagree "
+                  f"({100 * ag['disagreement_rate']:.3f}%), {ag['unsafe']} in the unsafe direction, "
+                  f"{ag['undecided']} undecided. `reference` cooperates in "
+                  f"{100 * ag['cooperation_rate']:.1f}% of them (exactly)."]
     lines += ["", "## Shortfalls", ""] + ([f"- {x}" for x in result["verdict"]["shortfalls"]] or ["none"])
     v = result["verdict"]
     if "corner_states" in v:
