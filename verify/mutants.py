@@ -130,7 +130,7 @@ CONTROLLER: tuple[Mutant, ...] = (
     Mutant("fallback.moving_flip", (_e(K, "fallback", "swap", k=0),),
            (0,), "fallback: 0 < v becomes v < 0", "lane.end: R at v >= 10 never brakes"),
     # ---- the case logic (cases.py) not masked by the plan check -------------------------
-    Mutant("ramp.drop_require_vp_gt_v0", (_e(C, "ramp_adjust", "drop", old="x.require(ar.lt(v0, p.v)"),),
+    Mutant("ramp.drop_require_vp_gt_v0", (_e(C, "ramp_adjust", "drop", old="x.require(ar.lt(v0, v_R)"),),
            (0,), "ramp_adjust without Ref-8's v_p > v0", "defined (division by zero in Eq (24))"),
     Mutant("ramp.D_le", (_e(C, "ramp_adjust", "flip", k=1),),
            (0,), "ramp.D>0 becomes D >= 0", "defined (2 D = 0 divides)"),
