@@ -39,12 +39,13 @@ class Replayer(Session):
 
     def run(
         self, scn: Scenario, controller: str, plan_override: Plan | None = None,
-        observe: Observer | None = None,
+        observe: Observer | None = None, guard: bool = False,
     ) -> dict[str, Any]:
         """Replay ``scn`` under ``controller``; ``plan_override`` (tests) replaces the
-        controller's first decision (no re-plans follow it); ``observe`` (tests) is
+        controller's first decision (no re-plans follow it), followed blind unless
+        ``guard`` puts it under reference's runtime monitor; ``observe`` (tests) is
         called with (t, subscription results) after every step."""
-        return run_scenario(self, scn, controller, plan_override, observe)
+        return run_scenario(self, scn, controller, plan_override, observe, guard)
 
 
 def replay_scenario(scn: Scenario, controller: str, replayer: Replayer | None = None) -> dict[str, Any]:

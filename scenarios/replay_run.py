@@ -78,7 +78,7 @@ def check_controller(controller: str) -> None:
 
 def run_scenario(
     session: Session, scn: Scenario, controller: str, plan_override: Plan | None = None,
-    observe: Observer | None = None,
+    observe: Observer | None = None, guard: bool = False,
 ) -> dict[str, Any]:
     """Replay ``scn`` under ``controller`` in ``session``; ``plan_override`` (tests)
     replaces the controller's first decision (no re-plans follow it); ``observe``
@@ -89,7 +89,7 @@ def run_scenario(
     routes = session.workdir() / "scenario.rou.xml"
     routes.write_text(routes_xml(scn, P, geo), encoding="utf-8")
     session.load(sumo_options(build_network(P), routes, P))
-    return _Run(scn, controller, P, geo, plan_override, observe).go()
+    return _Run(scn, controller, P, geo, plan_override, observe, guard).go()
 
 
 class _Run:
@@ -97,7 +97,7 @@ class _Run:
     requested but not confirmed, when it hands its vehicles back, when to ask again."""
 
     def __init__(self, scn: Scenario, controller: str, P: Params, geo: Geometry,
-                 plan_override: Plan | None, observe: Observer | None) -> None:
+                 plan_override: Plan | None, observe: Observer | None, guard: bool = False) -> None:
         import libsumo
 
         self.scn, self.controller, self.P, self.geo = scn, controller, P, geo
@@ -118,7 +118,7 @@ class _Run:
         self.scripts = Scripts(scn, geo, self.m.lane_map, self.dt, self.v_max)
         # Ref-12: reference's runtime monitor (paper follows its plans blind, as printed).
         self.monitor: Monitor | None = None
-        if controller == "reference" and plan_override is None:
+        if controller == "reference" and (plan_override is None or guard):
             decel = {v.id: float(P.types[v.type].decel) for v in scn.vehicles}
             self.monitor = Monitor(P, lengths, decel, self.dt)
         self.k_end = round(scn.horizon / self.dt)

@@ -35,9 +35,10 @@ def rp():
         yield r
 
 
-def run_spied(rp: Replayer, scn: Scenario, controller: str,
-              monkeypatch: pytest.MonkeyPatch) -> tuple[dict[str, Any], list[MergeState]]:
-    """The replay and every state the controller was handed."""
+def run_spied(rp: Replayer, scn: Scenario, controller: str, monkeypatch: pytest.MonkeyPatch,
+              override: Any = None) -> tuple[dict[str, Any], list[MergeState]]:
+    """The replay and every state the controller was handed (``override``: the first
+    decision, followed under the runtime monitor)."""
     import scenarios.replay_run as replay_run
 
     real, states = replay_run.decide, []
@@ -47,7 +48,7 @@ def run_spied(rp: Replayer, scn: Scenario, controller: str,
         return real(state, ctl, P)
 
     monkeypatch.setattr(replay_run, "decide", spy)
-    return rp.run(scn, controller), states
+    return rp.run(scn, controller, plan_override=override, guard=override is not None), states
 
 
 def test_monitor_intervention_on_a_scripted_braking_leader(
@@ -64,12 +65,15 @@ def test_monitor_intervention_on_a_scripted_braking_leader(
     assert decisions[1]["t"] == pytest.approx(4.4 + 1.0) and decisions[1]["path"] == ["fallback"]
     assert [d["t"] for d in decisions] == sorted({d["t"] for d in decisions})
     assert all(d["vehicle"] == "R" for d in decisions)
-    assert decisions[-1]["path"] == ["lc.direct", "gap.no_leader"] == res["path"][-2:]
+    # The result's path ends in the last decision (identical consecutive ones named once).
+    assert res["path"][-len(decisions[-1]["path"]):] == decisions[-1]["path"]
     # in_domain is strategies.domain.in_domain of the very state handed to the controller.
     assert len(states) == len(decisions)
     assert [d["in_domain"] for d in decisions] == [in_domain(s, scn.world()) for s in states]
     assert all(s.fixed == frozenset({"pm1"}) for s in states)
-    assert res["verdict"] == "safe" and res["collisions"] == []
+    # Since the whole-state check R finds no later plan before the horizon: it waits (no_merge,
+    # issue 10's gap acceptance is the merge for it); what matters here is that nothing collides.
+    assert res["verdict"] in ("safe", "no_merge") and res["collisions"] == [] and res["gap_violations"] == []
 
 
 def test_paper_follows_blind_and_collides(rp: Replayer) -> None:
@@ -100,11 +104,22 @@ def test_gate_intervention_names_the_changer(rp: Replayer, monkeypatch: pytest.M
     scn = built("intruder", [veh("qp1", "inner", -699.0, 17.0), veh("pm1", "outer", -280.8975, 19.125),
                              veh("p", "outer", -287.3, 17.0), veh("pp1", "outer", -385.0, 25.5),
                              veh("R", "ramp", -143.0, 11.0, "CAT")])
-    res, states = run_spied(rp, scn, "reference", monkeypatch)
+    # The whole-state check refuses this plan now; followed under the monitor all the same,
+    # the gate still stops pm1's change in front of the overtaking pp1.
+    from scenarios.replay_run import merge_state
+    from strategies.arith import FLOAT
+    from strategies.controllers import decide
+    from strategies.state import Vehicle, neighbourhood
+    state = merge_state("R", [Vehicle(v.id, v.type, v.lane, v.x, v.v) for v in scn.vehicles], scn.world())
+    local = decide(FLOAT, scn.world(), neighbourhood(state, next(v for v in state.outer if v.id == "pm1")),
+                   "reference")
+    assert local is not None and local.path == ("lc.direct", "gap.no_leader")
+    res, states = run_spied(rp, scn, "reference", monkeypatch, local)
     assert res["shield"] == [{"t": 14.6, "vehicle": "pm1", "reason": "blocked_change"}]
     assert res["decisions"][0]["path"] == ["lc.direct", "gap.no_leader"]
     assert res["decisions"][1]["t"] == pytest.approx(15.7)  # re-asked REPLAN_PERIOD after step 14.7
-    assert [d["in_domain"] for d in res["decisions"]] == [in_domain(s, scn.world()) for s in states]
+    # the override is the first decision; the controller made the others
+    assert [d["in_domain"] for d in res["decisions"][1:]] == [in_domain(s, scn.world()) for s in states]
     assert all(s.fixed == frozenset() for s in states)
 
 

@@ -187,30 +187,40 @@ def test_exact_insertion_at_boundaries(rp: Replayer) -> None:
     assert res["min_gap"]["time"] == 0.0 or res["min_gap"]["value"] > 0.0
 
 
-def _reference_plan(scn: Scenario) -> Plan:
-    """reference's first decision for ``scn`` over floats, as the replay makes it."""
+def _reference_plan(scn: Scenario, neighbourhood_only: bool = False) -> Plan:
+    """reference's first decision for ``scn`` over floats, as the replay makes it; with
+    ``neighbourhood_only`` the plan ``decide`` finds for the first §3.2.1 candidate that
+    has one, before the whole-state check (what the controller adopted before it)."""
     from scenarios.replay import merge_state
     from strategies.arith import FLOAT
-    from strategies.controllers import plan
-    from strategies.state import Vehicle
+    from strategies.controllers import decide, plan
+    from strategies.state import Vehicle, candidates, neighbourhood
 
     vehicles = [Vehicle(v.id, v.type, v.lane, float(v.x), float(v.v)) for v in scn.vehicles]
-    return plan(merge_state(scn.target, vehicles, scn.world()), "reference", scn.world(), FLOAT)
+    state = merge_state(scn.target, vehicles, scn.world())
+    if not neighbourhood_only:
+        return plan(state, "reference", scn.world(), FLOAT)
+    found = (decide(FLOAT, scn.world(), neighbourhood(state, p), "reference")
+             for p in candidates(FLOAT, scn.world(), state))
+    return next(pl for pl in found if pl is not None)
 
 
-def test_runtime_monitor_hands_a_blind_plan_back(rp: Replayer) -> None:
-    """Ref-12: reference holds p (its cooperating vehicle's p−1) at 27 m/s; the slower
-    truck ahead of it is in no neighbourhood.  Followed blind (the plan given as an
-    override, which the monitor leaves alone) p runs into it; with the monitor the plan
-    is handed back and IDM brakes in time."""
+def test_whole_state_check_refuses_a_plan_that_collides_blind(rp: Replayer) -> None:
+    """reference's neighbourhood plan holds p (its cooperating vehicle's p−1) at 27 m/s;
+    the slower truck ahead of it is in no neighbourhood.  Followed blind p runs into it.
+    The whole-state check (``safety.traffic_conditions``) refuses that plan, so ``plan()``
+    never adopts it (before the check, the runtime monitor handed it back)."""
     scn = scenario("blind", [veh("q", "inner", -26.0, 17.0), veh("pm1", "outer", -7.0, 17.0, "CAT"),
                              veh("p", "outer", -27.0, 27.0), veh("pp1", "outer", -109.0, 24.0, "CAT"),
                              veh("R", "ramp", -22.0, 11.0, "CAT")], horizon=40.0, target="R")
-    monitored = rp.run(scn, "reference")
-    assert monitored["path"][:2] == ["catcat.ramp_adjust", "fallback"], monitored["path"]
-    assert monitored["collisions"] == [] and monitored["verdict"] in ("safe", "no_merge"), monitored
-    blind = rp.run(scn, "reference", plan_override=_reference_plan(scn))
+    local = _reference_plan(scn, neighbourhood_only=True)
+    assert local.path == ("catcat.ramp_adjust",)
+    blind = rp.run(scn, "reference", plan_override=local)
     assert blind["verdict"] == "collision", blind["verdict"]
+    assert _reference_plan(scn).path != local.path
+    monitored = rp.run(scn, "reference")
+    assert monitored["decisions"][0]["path"] != list(local.path)
+    assert monitored["collisions"] == [] and monitored["verdict"] in ("safe", "no_merge"), monitored
 
 
 def test_runtime_monitor_keeps_a_planned_lane_change_out_of_unplanned_traffic(rp: Replayer) -> None:
@@ -222,11 +232,13 @@ def test_runtime_monitor_keeps_a_planned_lane_change_out_of_unplanned_traffic(rp
     scn = scenario("intruder", [veh("qp1", "inner", -699.0, 17.0), veh("pm1", "outer", -280.8975, 19.125),
                                 veh("p", "outer", -287.3, 17.0), veh("pp1", "outer", -385.0, 25.5),
                                 veh("R", "ramp", -143.0, 11.0, "CAT")], horizon=40.0, target="R")
-    first = _reference_plan(scn)
+    first = _reference_plan(scn, neighbourhood_only=True)
     assert first.path == ("lc.direct", "gap.no_leader")
     assert {vp.id: vp.to_lane for vp in first.vehicles}["pm1"] == "inner"
     blind = rp.run(scn, "reference", plan_override=first)
     assert blind["verdict"] == "collision", blind["verdict"]
+    # The whole-state check already refuses this plan (pp1 at its speed closes on p);
+    # the gate, which caught pp1's overtaking before, has nothing left to do here.
     monitored = rp.run(scn, "reference")
-    assert monitored["path"][:3] == ["lc.direct", "gap.no_leader", "fallback"], monitored["path"]
+    assert monitored["decisions"][0]["path"] != list(first.path), monitored["path"]
     assert monitored["collisions"] == [] and monitored["verdict"] in ("safe", "no_merge"), monitored
