@@ -1,8 +1,8 @@
 """The runtime shield of the ``braking`` traffic model (SPEC §7), ModelPlex-style.
 
-One planned follower f behind its immediate leader l (any vehicle ahead in its lane,
-planned or not: the leader is treated as arbitrary within its bounds, which makes the
-pair argument compositional).  Symbols: gap g = x_l − L_l − x_f, speeds v_f, v_l in
+One planned follower f and a vehicle l ahead of it in its lane (planned or not: l is
+treated as arbitrary within its bounds, which makes the pair argument compositional;
+``command_lane`` applies it to every vehicle ahead).  Symbols: gap g = x_l − L_l − x_f, speeds v_f, v_l in
 [0, v_max], braking capabilities b_f, b_l and f's acceleration A_f (Table 1), the
 control step ρ = P.step, S = P.S_safe, and
 
@@ -58,14 +58,17 @@ leader by a lane change or a cut-in) carries the invariant on iff it holds Inv a
 boundary, when f chooses its next command; mid-step, with f committed to a until the
 next boundary, the condition is Safe_ρ(a) (part a proves Inv at every t of the step, so a
 residual step is covered).  When b_f ≤ b_l the release condition cannot be weakened: outside
-Inv, l braking at b_l against f braking at b_f ends below S.
+Inv, l braking at b_l against f braking at b_f ends below S.  A leader that changes lanes
+away uncovers a new pair, whose Inv follows from nothing: ``command_lane`` therefore
+monitors f against every vehicle ahead in its lane (each pair is the same lemma).
 
 Plan-time room (so that the shield stays silent when traffic behaves as predicted):
 
     D_ρ(v_f, v_l; a) := v_f ρ + a⁺ ρ²/2 + (v_f + a⁺ ρ)² c_f − v_l² c_l,
-    Room_ρ(g, v_f, v_l; a) := g ≥ S + [D_ρ(v_f, v_l; a)]₊ ⇒ Safe_ρ(g, v_f, v_l, a') for all
-    a' ∈ [−b_f, a], a ≤ A_f (a⁺ ≥ a_e, and the bound grows with a).
+    Room_ρ(g, v_f, v_l; a) := g ≥ S + [D_ρ(v_f, v_l; a)]₊.
 
+Room_ρ(a) ⇒ Safe_ρ(a') for every a' ∈ [−b_f, a], a ≤ A_f (a⁺ ≥ a_e, and the bound grows
+with a), so a plan that keeps Room_ρ(A_f) passes the monitor with any command up to A_f.
 On one pair of pieces v_f(t), v_l(t) are linear in t, so g(t) − S and g(t) − S − D_ρ are
 quadratics in t: ``room_ge`` decides Room_ρ on an interval by endpoints and vertex,
 branch-free, with the test of ``kinematics.gap_ge``.
@@ -76,6 +79,7 @@ show that the z3 proof refutes them; ``SOUND`` is the shield.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -153,22 +157,37 @@ def safe_step(ar: Arith, P: Params, f_type: str, l_type: str, g: Num, v_f: Num, 
     return ar.and_(act, base, ar.or_(hard, later))
 
 
-def command(ar: Arith, P: Params, f_type: str, l_type: str, g: Num, v_f: Num, v_l: Num,
-            a_planned: Num, rule: Rule = SOUND) -> tuple[Num, str | None]:
-    """The shield's decision for f's next step: (acceleration, reason or None).
+def command_lane(ar: Arith, P: Params, f_type: str, v_f: Num, ahead: Sequence[tuple[str, Num, Num]],
+                 a_planned: Num, rule: Rule = SOUND) -> tuple[Num, str | None]:
+    """The shield's decision for f's next step against every vehicle ahead of it in its
+    lane: ``ahead`` holds (l_type, g, v_l) per vehicle, g to its rear bumper.
 
-    ``a_planned`` if Safe_ρ holds; otherwise −b_f with reason ``"monitor"`` (Safe_ρ
-    fails in Inv: the response the proof assumes) or ``"outside_invariant"`` (the pair
-    is not in Inv — an entry or hand-back broke its condition; braking is still the
-    best response, but nothing is proved from such a state).  A follower without a
-    leader needs no shield: the caller passes ``a_planned`` on.
+    ``a_planned`` if Safe_ρ holds against each; otherwise −b_f with reason ``"monitor"``
+    (Safe_ρ fails, every pair in Inv: the response the proof assumes) or
+    ``"outside_invariant"`` (some pair is not in Inv: an entry broke its condition; braking
+    is still the best response, but nothing is proved from there).  Every vehicle ahead,
+    not only the immediate leader: when the leader changes lanes away, the vehicle it
+    uncovers becomes f's leader, and Inv of that pair is implied by nothing else (the
+    leader may have been closing in on it).  Pair by pair the paths are those of the
+    one-leader proof, with more conjuncts in the path condition.  Nobody ahead: ``a_planned``.
     """
-    if ar.decide(safe_step(ar, P, f_type, l_type, g, v_f, v_l, a_planned, rule), "shield.monitor"):
+    ok = [safe_step(ar, P, f_type, lt, g, v_f, vl, a_planned, rule) for lt, g, vl in ahead]
+    if ar.decide(ar.and_(*ok), "shield.monitor"):
         return a_planned, None
     brake = ar.num(-P.types[f_type].decel)
-    if ar.decide(inv(ar, P, f_type, l_type, g, v_f, v_l, rule), "shield.inv"):
+    if ar.decide(ar.and_(*[inv(ar, P, f_type, lt, g, v_f, vl, rule) for lt, g, vl in ahead]), "shield.inv"):
         return brake, "monitor"
     return brake, "outside_invariant"
+
+
+def command(ar: Arith, P: Params, f_type: str, l_type: str, g: Num, v_f: Num, v_l: Num,
+            a_planned: Num, rule: Rule = SOUND) -> tuple[Num, str | None]:
+    """``command_lane`` for one vehicle ahead: (acceleration for the next step, reason or None).
+
+    The proof takes the physical motion over the step (at the command, speed clamped; a
+    stop inside the step at −b_f).  A replay that executes such a stop by setSpeed(0) under
+    SUMO's ballistic update moves v ρ/2 in that step, up to b'ρ²/8 (≤ 5.7 mm) farther."""
+    return command_lane(ar, P, f_type, v_f, ((l_type, g, v_l),), a_planned, rule)
 
 
 def room_distance(ar: Arith, P: Params, f_type: str, l_type: str, v_f: Num, v_l: Num,
