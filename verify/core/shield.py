@@ -1,9 +1,9 @@
 """The z3 proof of the ``shield`` obligation in the ``braking`` model (SPEC §3, §7; trusted core).
 
-The formulas are those of ``strategies/shield.py`` over z3 terms (``SymArith``), and the
-runtime decision ``command`` is explored path by path: the proof is about the code the
-replay runs.  For every (follower, leader) type pair, speeds in [0, v_max] (at rest
-included) and every t ∈ [0, ρ] of a step (continuous time):
+The formulas are those of ``strategies/shield.py`` over z3 terms (``SymArith``); the runtime
+decision ``command`` (``command_lane`` with one vehicle ahead; with more, a pair's path
+condition only gains conjuncts) is explored path by path: the proof is about the code the
+replay runs.  Every type pair, speeds in [0, v_max] (rest included), t ∈ [0, ρ] (continuous):
 
 * ``step.monitor.gap`` / ``.inv`` — the path of ``command`` that keeps a_p (any real):
   Inv ∧ Safe_ρ(a_p) ⇒ for every leader state (X, V) in its reachable box at t,
