@@ -11,7 +11,7 @@ replay runs.  Every type pair, speeds in [0, v_max] (rest included), t ∈ [0, �
 * ``step.brake.gap`` / ``.inv`` — every other path answers −b_f: Inv ⇒ the same;
 * ``handback`` — the release condition Inv: from Inv the monitor accepts −b_f, and when
   b_f ≤ b_l no weaker condition works (outside Inv both braking at full end below S);
-* ``room`` — ``room_ge`` on [lo, hi] or [lo, ∞) with a bound a_b ∈ [−b_f, A_f] ⇒
+* ``room`` — ``room_ge`` (spacing s ≥ S) on [lo, hi] or [lo, ∞), bound a_b ∈ [−b_f, A_f] ⇒
   Safe_ρ(g(t), v_f(t), v_l(t), a) for every t in it, a ∈ [−b_f, a_b], speeds in range.
 
 f's clamped motion is encoded exactly with τ ≤ t, the instant up to which it moves at a:
@@ -214,7 +214,7 @@ def handback_claims(P: Params, f_type: str, l_type: str, rule: Rule) -> list[Cla
     return out
 
 
-ROOM_NAMES = ("t0_l", "x_l", "v_l", "a_l", "t0_f", "x_f", "v_f", "a_f", "lo", "hi", "t", "a_b", "a")
+ROOM_NAMES = ("t0_l", "x_l", "v_l", "a_l", "t0_f", "x_f", "v_f", "a_f", "lo", "hi", "t", "a_b", "a", "s")
 
 
 def quad_fact(ar: SymArith, c: tuple[z3.ArithRef, ...], d: z3.ArithRef | None, tau: z3.ArithRef
@@ -226,29 +226,29 @@ def quad_fact(ar: SymArith, c: tuple[z3.ArithRef, ...], d: z3.ArithRef | None, t
 
 
 def room_claims(P: Params, f_type: str, l_type: str, rule: Rule) -> list[Claim]:
-    """room_ge on [lo, hi] (and [lo, ∞)) ∧ t in it ∧ v_f(t), v_l(t) in [0, v_max] ∧
-    −b_f ≤ a ≤ a_b ≤ A_f ⇒ Safe_ρ(g(t), v_f(t), v_l(t), a): the closed form's soundness
-    (``quad_fact``), the quadratics' identity with g(t) − S and g(t) − S − D_ρ at τ = t − lo,
-    and the pointwise Room_ρ(a_b) ⇒ Safe_ρ(a)."""
+    """room_ge with spacing s ≥ S on [lo, hi] (and [lo, ∞)) ∧ t in it ∧ v_f(t), v_l(t) in
+    [0, v_max] ∧ −b_f ≤ a ≤ a_b ≤ A_f ⇒ Safe_ρ(g(t), v_f(t), v_l(t), a): the closed form
+    (``quad_fact``), the quadratics equal g(t) − s and g(t) − s − D_ρ at τ = t − lo, and
+    the pointwise Room_ρ(a_b) ⇒ Safe_ρ(a)."""
     ar = SymArith([])
-    t0l, xl, vl, al, t0f, xf, vf, af, lo, hi, t, ab, a = z3.Reals(" ".join(ROOM_NAMES))
+    t0l, xl, vl, al, t0f, xf, vf, af, lo, hi, t, ab, a, sp = z3.Reals(" ".join(ROOM_NAMES))
     G, VF, VL = z3.Reals("g_t v_f_t v_l_t")
     lead, follow = Piece(t0l, None, xl, vl, al), Piece(t0f, None, xf, vf, af)
     L_l, vmax, S, ft = _q(P.types[l_type].length), _q(P.v_max), _q(P.S_safe), P.types[f_type]
     defs = (G == lead.position(ar, t) - L_l - follow.position(ar, t), VF == follow.speed(ar, t),
             VL == lead.speed(ar, t))
-    point = (0 <= VF, VF <= vmax, 0 <= VL, VL <= vmax,
+    point = (0 <= VF, VF <= vmax, 0 <= VL, VL <= vmax, S <= sp,
              _q(-ft.decel) <= ab, ab <= _q(ft.accel), _q(-ft.decel) <= a, a <= ab)
     goal = (z3.Not(sh.safe_step(ar, P, f_type, l_type, G, VF, VL, a, rule)),)
     r2 = Lemma("Room_rho(a_b) => Safe_rho(a)", point,
                z3.Implies(sh.room_ok(ar, P, f_type, l_type, G, VF, VL, ab, rule),
                           sh.safe_step(ar, P, f_type, l_type, G, VF, VL, a, rule)),
                (both(ab <= 0), both(a <= -sh.b_prime(P, f_type, l_type, rule))))
-    gq, hq = sh.room_coeffs(ar, P, lead, follow, L_l, lo, f_type, l_type, ab, None, rule)
+    gq, hq = sh.room_coeffs(ar, P, lead, follow, L_l, lo, f_type, l_type, ab, sp, rule)
     tau = t - lo
     room_d = sh.room_distance(ar, P, f_type, l_type, VF, VL, ab, rule)
-    ident = Lemma("quadratics at t", defs, z3.And(gq[0] + gq[1] * tau + gq[2] * tau * tau == G - S,
-                                                  hq[0] + hq[1] * tau + hq[2] * tau * tau == G - S - room_d))
+    ident = Lemma("quadratics at t", defs, z3.And(gq[0] + gq[1] * tau + gq[2] * tau * tau == G - sp,
+                                                  hq[0] + hq[1] * tau + hq[2] * tau * tau == G - sp - room_d))
     # The composition sees the coefficients, τ, d and D_ρ(v_f(t), v_l(t)) as variables.
     coeffs, (T, D, RD) = z3.Reals("G0 G1 G2 H0 H1 H2"), z3.Reals("T D RD")
     out, (c0, c1, c2, dd, tt) = [], z3.Reals("c0 c1 c2 dd tt")
@@ -258,7 +258,7 @@ def room_claims(P: Params, f_type: str, l_type: str, rule: Rule) -> list[Claim]:
         inst_g, inst_h = (Lemma(f"closed form at t ({w})", (), quad_fact(ar, q, d, tau), (),
                                 (generic, tuple(zip((c0, c1, c2), q, strict=True)) + rest))
                           for w, q in (("gap", gq), ("room", hq)))
-        room = sh.room_ge(ar, P, lead, follow, L_l, lo, hi_, f_type, l_type, ab, None, rule)
+        room = sh.room_ge(ar, P, lead, follow, L_l, lo, hi_, f_type, l_type, ab, sp, rule)
         abstract = (tuple(zip((*gq, *hq), coeffs, strict=True)) + ((tau, T), (room_d, RD))
                     + (() if d is None else ((d, D),)))
         links = (T == tau,) + (() if d is None else (D == d,))
@@ -325,10 +325,10 @@ def _recheck_room(P: Params, f_type: str, l_type: str, rule: Rule, kind: str,
     hi = v["hi"] if kind == "room.finite" else None
     vf_t, vl_t = follow.speed(ex, t), lead.speed(ex, t)
     g_t = lead.position(ex, t) - L_l - follow.position(ex, t)
-    hyp = (sh.room_ge(ex, P, lead, follow, L_l, v["lo"], hi, f_type, l_type, v["a_b"], None, rule)
+    hyp = (sh.room_ge(ex, P, lead, follow, L_l, v["lo"], hi, f_type, l_type, v["a_b"], v["s"], rule)
            and vals["lo"] <= vals["t"] and (hi is None or vals["t"] <= vals["hi"])
            and all(0 <= x.lo and x.hi <= P.v_max for x in (vf_t, vl_t))
-           and -ft.decel <= vals["a"] <= vals["a_b"] <= ft.accel)
+           and -ft.decel <= vals["a"] <= vals["a_b"] <= ft.accel and vals["s"] >= P.S_safe)
     if not hyp:
         return False, "hypotheses fail exactly"
     ok = not sh.safe_step(ex, P, f_type, l_type, g_t, vf_t, vl_t, v["a"], rule)
