@@ -84,7 +84,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from .arith import Arith, Bool, Num
-from .kinematics import Piece
+from .kinematics import Piece, Trajectory, common
 from .params import Params
 
 HALF = Fraction(1, 2)
@@ -268,6 +268,20 @@ def room_ge(ar: Arith, P: Params, lead: Piece, follow: Piece, L_l: Num, lo: Num,
     gq, hq = room_coeffs(ar, P, lead, follow, L_l, lo, f_type, l_type, a, s, rule)
     d = None if hi is None else hi - lo
     return ar.and_(quad_ge0(ar, *gq, d), quad_ge0(ar, *hq, d))
+
+
+def rooms_hold(ar: Arith, P: Params, lead: Trajectory, follow: Trajectory, L_l: Num, lo: Num,
+               hi: Num | None, f_type: str, l_type: str, a: Num | None = None, s: Num | None = None,
+               rule: Rule = SOUND) -> Bool:
+    """Branch-free: ``room_ge`` on every piece pair's share of [lo, hi] (as
+    ``kinematics.gaps_hold`` does for gaps): the plan-time check for a planned follower."""
+    conds = []
+    for pl in lead.pieces(ar):
+        for pf in follow.pieces(ar):
+            c0, c1 = common(ar, *common(ar, pl.t0, pl.t1, pf.t0, pf.t1), lo, hi)
+            empty = ar.lt(c1, c0) if c1 is not None else ar.not_(ar.le(c0, c0))
+            conds.append(ar.or_(empty, room_ge(ar, P, pl, pf, L_l, c0, c1, f_type, l_type, a, s, rule)))
+    return ar.and_(*conds)
 
 
 def step_state(ar: Arith, P: Params, x: Num, v: Num, a: Num, t: Num) -> tuple[Num, Num]:

@@ -263,3 +263,15 @@ def test_leader_changing_lanes_away_needs_every_vehicle_ahead_monitored() -> Non
 
 def test_command_lane_without_anyone_ahead_keeps_the_plan() -> None:
     assert sh.command_lane(FLOAT, P, "CAT", 20.0, (), 1.5) == (1.5, None)
+
+
+def test_rooms_hold_checks_every_piece_pair() -> None:
+    # The follower accelerates at 1 from 20 m/s for 4 s, then holds 24 m/s, behind a CAV
+    # holding 24 m/s: the room is smallest once it has caught up speed (t = 4).
+    L = P.types["CAV"].length
+    follow = Trajectory(n(0), n(20), ((n(0), n(1)), (n(4), n(0))))
+    x4 = 20 * 4 + F(1, 2) * 16  # the follower's position at t = 4
+    need = S + pt(sh.room_distance(EX, P, "CAT", "CAV", n(24), n(24)))  # at t = 4
+    for extra, want in ((F(0), True), (F(-1, 100), False)):
+        lead = Trajectory(n(x4 - 24 * 4 + need + extra + L), n(24), ((n(0), n(0)),))
+        assert sh.rooms_hold(EX, P, lead, follow, n(L), n(0), None, "CAT", "CAV") is want
