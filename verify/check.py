@@ -164,6 +164,8 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
                 short.append(f"corpus {r['source']} with {ctl}: {r['verdict']}, expected {exp}")
             if ctl == "reference" and r["verdict"] != "safe":
                 short.append(f"corpus {r['source']} with reference: {r['verdict']}")
+    decisions = [d for v in replays.values() for rs in v.values() for r in rs for d in r.get("decisions", [])]
+    outside = sum(1 for d in decisions if not d["in_domain"])
     return {
         "format": "mergeproof.verification/1",
         "versions": {"z3": proof["z3"], "sumo": _sumo_version(libsumo), "python": platform.python_version()},
@@ -176,7 +178,9 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
         "verdict": {"ok": not short, "shortfalls": short,
                     "reference_no_merge_on_corner_states": sum(
                         1 for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"),
-                    "corner_states": len(replays["corners"].get("reference", []))},
+                    "corner_states": len(replays["corners"].get("reference", [])),
+                    # SPEC §3 scope: every decision a replay hands the controller, in the domain?
+                    "decisions": len(decisions), "decisions_outside_domain": outside},
     }
 
 

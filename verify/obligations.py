@@ -24,7 +24,9 @@ from strategies.plan import Plan, VehiclePlan
 from strategies.state import Neighbourhood
 
 OBLIGATIONS = ("gap.merge", "gap.lane_change", "gap.continuous", "actuation", "speed", "lane.end",
-               "defined", "coverage", "vacuity")
+               "defined", "coverage", "vacuity", "shield")
+#: SPEC §7 traffic models; every status names its model.
+TRAFFIC = ("constant", "braking")
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from strategies.params import DEFAULT, Params
 
 from . import recheck
 from .core import pair
+from .core.shield import prove_shield
 from .counterexample import scenario, size
 from .domain import Domain, Shape, shapes
 from .engine import (
@@ -163,6 +164,8 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
     dom = dom or Domain()
     only = frozenset([obligation]) if obligation else None
     todo = shape_list if shape_list is not None else shapes()
+    if obligation == "shield":
+        todo = []  # not about any path: the shield's own proof only
     jobs = [(controller, s, dom, P, only, timeout_ms) for s in todo]
     t0 = time.perf_counter()
     results: list[ShapeResult] = []
@@ -183,6 +186,12 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
     if controller == "reference" and obligation is None:
         # What carries the shape proofs to whole states (README, "Whole states").
         report["lemmas"] = pair.prove_all(P)
+    if controller == "reference" and obligation in (None, "shield") and not case:
+        # The braking model's runtime shield: one entry per (part, type pair), no path.
+        sh = [{**e, "path": [], "instances": 1, "counterexample": None} for e in prove_shield(P)]
+        report["obligations"] += sh
+        for k in RANK:
+            report["summary"][k] += sum(1 for e in sh if e["status"] == k)
     return report, results
 
 

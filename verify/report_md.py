@@ -2,22 +2,51 @@
 
 from __future__ import annotations
 
-from .obligations import OBLIGATIONS
+from .obligations import OBLIGATIONS, TRAFFIC
 
 MARK = {"proved": "proved", "counterexample": "**CE**", "unknown": "unknown"}
 
 
 def _matrix(proof: dict) -> list[str]:
-    obs = [o for o in OBLIGATIONS if o not in ("coverage", "vacuity")]
-    rows: dict[tuple[str, ...], dict[str, str]] = {}
+    """Status per path and obligation; each gap.* obligation has a column per traffic
+    model (SPEC §7); a model in which it is not stated yet says so."""
+    obs = [o for o in OBLIGATIONS if o not in ("coverage", "vacuity", "shield")]
+    cols = [(o, t) for o in obs for t in (TRAFFIC if o.startswith("gap.") else TRAFFIC[:1])]
+    rows: dict[tuple[str, ...], dict[tuple[str, str], str]] = {}
     for e in proof["obligations"]:
         if e["id"] in obs:
-            rows.setdefault(tuple(e["path"]), {})[e["id"]] = e["status"]
-    out = ["| path | " + " | ".join(obs) + " |", "|---|" + "---|" * len(obs)]
+            rows.setdefault(tuple(e["path"]), {})[e["id"], e.get("traffic", "constant")] = e["status"]
+    head = [f"{o} ({t})" if o.startswith("gap.") else o for o, t in cols]
+    out = ["| path | " + " | ".join(head) + " |", "|---|" + "---|" * len(cols)]
     for path in sorted(rows):
-        cells = [MARK.get(rows[path].get(o, ""), "—") for o in obs]
+        cells = [MARK.get(rows[path].get(c, ""), "not stated" if c[1] == "braking" else "—") for c in cols]
         out.append(f"| {' > '.join(path)} | " + " | ".join(cells) + " |")
     return out
+
+
+def _shield(proof: dict) -> list[str]:
+    sh = [e for e in proof["obligations"] if e["id"] == "shield"]
+    if not sh:
+        return []
+    out = ["### `shield` (braking model)", "",
+           "The runtime shield of `strategies/shield.py`, proved in `verify/core/shield.py` for every "
+           "(follower, leader) type pair and every instant of a step; the replay does not run it yet "
+           "(it runs the Ref-12 monitor), and no gap.* obligation is stated for the braking model yet.", "",
+           "| part | follower behind leader | status | seconds |", "|---|---|---|---|"]
+    out += [f"| {e['part']} | {e['follower']} behind {e['leader']} | {MARK[e['status']]} | {e['seconds']} |"
+            for e in sh]
+    return out + [""]
+
+
+def _lemmas(proof: dict) -> list[str]:
+    lem = proof.get("lemmas", [])
+    if not lem:
+        return []
+    ok = sum(1 for e in lem if e["status"] == "proved")
+    out = [f"### pair lemma: {ok} of {len(lem)} parts proved", "",
+           "What carries a plan's checks to whole states (README, \"Whole states\").", ""]
+    out += [f"- `{e['id']}` {e['detail']}: {e['status']}" for e in lem if e["status"] != "proved"]
+    return out + [""]
 
 
 def _replay_index(result: dict, ctl: str) -> dict[str, dict]:
@@ -47,6 +76,8 @@ def verification(result: dict) -> str:
         "",
         *_matrix(proof),
         "",
+        *_shield(proof),
+        *_lemmas(proof),
     ]
     cov = [e for e in proof["obligations"] if e["id"] in ("coverage", "vacuity")]
     lines += ["### coverage and vacuity", "", "| obligation | case | status |", "|---|---|---|"]
@@ -93,6 +124,11 @@ def verification(result: dict) -> str:
         lines += ["", f"`reference` replayed on the {v['corner_states']} corner states of `paper`: "
                   f"{v['reference_no_merge_on_corner_states']} end in `no_merge` (it fell back and R was "
                   "still waiting at the horizon) — not unsafe, but not a merge either."]
+    if "decisions" in v:
+        lines += ["", f"Decisions the replays handed a controller: {v['decisions']}; outside the domain "
+                  f"(`strategies.domain.in_domain`): {v['decisions_outside_domain']} (R slowed below the "
+                  "domain's R_v or onto the acceleration lane while it waits, mainline vehicles out of "
+                  "range: the domain does not reach them yet)."]
     return "\n".join(lines) + "\n"
 
 
