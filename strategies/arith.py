@@ -6,7 +6,7 @@ Every equation of the paper is written once, in ``strategies/cases.py``, against
 * over floats (``FloatArith``) inside the SUMO replay and the experiments,
 * over exact rationals with rigorous square-root enclosures (``ExactArith``) for the
   exact re-check of counterexamples and for exact kinematics tests,
-* over z3 terms (``verify.symbolic.SymArith``), where each ``decide`` is a branch
+* over z3 terms (``verify.core.symbolic.SymArith``), where each ``decide`` is a branch
   point explored on both sides and each ``div``/``sqrt``/``pick`` records a
   ``defined`` side condition.
 

@@ -1,6 +1,6 @@
 """The admissible states every proof is about — stated once (trusted core).
 
-Pure: conditions over an ``Arith`` (z3 constraints through ``verify.symbolic.SymArith``,
+Pure: conditions over an ``Arith`` (z3 constraints through ``verify.core.symbolic.SymArith``,
 truth values over ``ExactArith``), so the proofs, the exact re-check and the replay's
 ``in_domain`` of every decision (SPEC §5) read the same definition.
 """

@@ -62,7 +62,7 @@ class Params:
     # exact arithmetic of the proofs sees, and the plan check decides alike in both.
     speed_order: F = F(1, 10**6)
     # How long after t_merge a plan keeps its vehicles; then they return to their own
-    # driving (IDM).  The proofs' post-merge horizon (``verify.domain.Domain``).
+    # driving (IDM).  The proofs' post-merge horizon (``verify.core.domain.Domain``).
     plan_hold: F = F(30)
     # ``fallback``: R brakes at this comfortable rate to rest ``fallback_stop`` m before L_b.
     fallback_decel: F = F(1)

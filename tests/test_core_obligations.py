@@ -1,7 +1,7 @@
 """The obligations, the plan check and the domain say no to hand-built wrong inputs.
 
 Mixed CAV/CAT plans over exact rationals that break one obligation each are caught by
-``verify.obligations.checks`` evaluated exactly, while a twin that keeps it passes
+``verify.core.obligations.checks`` evaluated exactly, while a twin that keeps it passes
 every check.  The gap plans put a CAT leader (7 m) just ahead of a CAV follower (5 m):
 the gap passes only if the follower's length were used.  The plan check rejects a
 plan whose pair interval is non-empty and violated; the documented edges of the
@@ -24,9 +24,9 @@ from strategies.params import DEFAULT
 from strategies.plan import Plan, VehiclePlan
 from strategies.safety import conditions as plan_check
 from strategies.state import Neighbourhood, Vehicle
-from verify.domain import shapes, symbolic_state
-from verify.obligations import checks, everyone
-from verify.recheck import neighbourhood
+from verify.core.domain import shapes, symbolic_state
+from verify.core.obligations import checks, everyone
+from verify.core.recheck import neighbourhood
 
 AR = ExactArith()
 P = DEFAULT

@@ -21,11 +21,11 @@ from strategies.kinematics import Trajectory
 from strategies.params import DEFAULT, Params
 from strategies.plan import Plan, VehiclePlan
 from verify.core import rules
-from verify.domain import Domain, shapes
-from verify.engine import state_names
-from verify.recheck import violation
+from verify.core.domain import Domain, shapes
+from verify.core.engine import state_names
+from verify.core.recheck import violation
+from verify.core.symbolic import Exit, PathResult, SideCondition, SymArith
 from verify.search import Slicer, Solver, candidates
-from verify.symbolic import Exit, PathResult, SideCondition, SymArith
 
 SHAPE = shapes()[0]  # R a CAV, p a CAV, nobody else
 #: reference merges R behind p (cav.ramp_adjust) here and keeps every obligation.

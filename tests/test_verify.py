@@ -2,7 +2,7 @@
 case family, the ``paper`` counterexamples, seeded mutants the proof must catch,
 determinism.
 
-``COVER`` is the fewest shapes of ``verify.domain.shapes()`` whose paths take every
+``COVER`` is the fewest shapes of ``verify.core.domain.shapes()`` whose paths take every
 case id ``reference`` has and the obligation ``gap.lane_change``; the proof over all
 63 shapes and the mutation score are the ``slow`` tests at the end.
 """
@@ -22,11 +22,11 @@ from strategies.controllers import decide, decide_or_fallback
 from strategies.params import DEFAULT
 from strategies.state import Vehicle, neighbourhood
 from verify import mutants
-from verify.domain import Domain, Shape, shapes
-from verify.obligations import checks
+from verify.core.domain import Domain, Shape, shapes
+from verify.core.obligations import checks
+from verify.core.recheck import neighbourhood as exact_neighbourhood
+from verify.core.symbolic import SymArith, explore
 from verify.prove import CASE_IDS, prove
-from verify.recheck import neighbourhood as exact_neighbourhood
-from verify.symbolic import SymArith, explore
 
 SHAPES = [shapes()[0], shapes()[1]]  # paper: R a CAV, p a CAV, without / with p+1
 
@@ -312,8 +312,8 @@ def test_a_shapes_corners_do_not_depend_on_what_the_worker_did_before() -> None:
 def test_corners_prefer_states_that_plan_hands_to_p() -> None:
     """A counterexample marked ``selected`` is one where §3.2.1 picks the shape's p, so
     that ``plan`` itself — what a SUMO replay runs — takes the counterexample's path."""
+    from verify.core.recheck import plan_takes
     from verify.corners import corners_shape
-    from verify.recheck import plan_takes
 
     found = corners_shape(("paper", shapes()[1], Domain(), DEFAULT, 2, 0, 10_000))
     chosen = [f for f in found if f["selected"] and f["obligation"] != "defined"]

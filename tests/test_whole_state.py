@@ -2,7 +2,7 @@
 planned vehicle closer than S_safe to any vehicle sharing its lane (constant model).
 
 Hypothesis draws the states; the controller runs over exact rationals; the gaps are
-computed here, independently of ``strategies.kinematics`` and ``verify.obligations``:
+computed here, independently of ``strategies.kinematics`` and ``verify.core.obligations``:
 positions by integrating each plan's segment list, the minimum of each piecewise
 quadratic gap from three exact samples per piece (its coefficients) and its vertex.
 """

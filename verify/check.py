@@ -21,8 +21,8 @@ from strategies.params import DEFAULT
 
 from . import report_md
 from .agreement import measure
+from .core.domain import Domain
 from .corners import corners, report, write_scenarios
-from .domain import Domain
 from .prove import prove
 
 CORPUS = Path("scenarios/corpus")
@@ -56,7 +56,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     dom = Domain()
     timings: dict[str, float] = {}
 
-    from .domain import shapes
+    from .core.domain import shapes
 
     sel = getattr(args, "shapes", None)
     todo = shapes()[sel[0]:sel[1] + 1] if sel else shapes()

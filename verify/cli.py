@@ -18,7 +18,7 @@ from scenarios.errors import InputError
 from strategies.cases import CASE_IDS
 from strategies.controllers import CONTROLLERS as PLANNERS
 
-from .obligations import OBLIGATIONS
+from .core.obligations import OBLIGATIONS
 
 # `none` is SUMO's IDM + LC2013: it has no plan to prove or falsify.
 PLANNING_CONTROLLERS = PLANNERS
@@ -191,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_json(p)
     p.add_argument("--seed", type=_seed, default=0, help="seed for every random choice (default: 0)")
     p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
-                   help="only neighbourhood shapes A..B of verify.domain.shapes() (a partial run, "
+                   help="only neighbourhood shapes A..B of verify.core.domain.shapes() (a partial run, "
                         "labelled as such in every report); default: all")
     p.set_defaults(handler=_dispatch("verify.check"))
 

@@ -21,12 +21,12 @@ from scenarios.scenario import dumps, validate
 from strategies.params import DEFAULT, Params
 from strategies.state import first_candidate
 
-from . import recheck
+from .core import recheck
+from .core.domain import Domain, Shape, shapes, symbolic_state
+from .core.engine import candidates, defined, explore_shape, fresh_context, in_domain, state_names
+from .core.obligations import checks
+from .core.symbolic import SymArith
 from .counterexample import scenario
-from .domain import Domain, Shape, shapes, symbolic_state
-from .engine import candidates, defined, explore_shape, fresh_context, in_domain, state_names
-from .obligations import checks
-from .symbolic import SymArith
 
 SPAN = Fraction(5, 100)
 SELECT_MS = 1_000  # budget of a query that also asks for §3.2.1 to pick p
@@ -121,7 +121,7 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
 
 
 def model_state(m: z3.ModelRef, names: list[str]) -> dict[str, Fraction]:
-    from .engine import model_values
+    from .core.engine import model_values
 
     return model_values(m, names, 6)
 

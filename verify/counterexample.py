@@ -6,7 +6,7 @@ from fractions import Fraction
 
 from strategies.params import DEFAULT, Params
 
-from .domain import Shape
+from .core.domain import Shape
 
 LANES = {"R": "ramp", "p": "outer", "pm1": "outer", "pp1": "outer", "q": "inner", "qp1": "inner"}
 

@@ -21,11 +21,11 @@ from strategies.arith import ExactArith, Undecided, Undefined
 from strategies.controllers import decide_or_fallback
 from strategies.params import DEFAULT, Params
 
+from .core.domain import Domain, Shape, shapes
+from .core.engine import in_domain, state_names
+from .core.obligations import checks, physical
+from .core.recheck import _timed, neighbourhood
 from .counterexample import scenario
-from .domain import Domain, Shape, shapes
-from .engine import in_domain, state_names
-from .obligations import checks, physical
-from .recheck import _timed, neighbourhood
 
 
 def _decimal(lo: Fraction, hi: Fraction) -> st.SearchStrategy[Fraction]:

@@ -4,7 +4,7 @@ A mutant is a name, one or more ``Edit``s (``verify.mutation``: an operator at t
 k-th matching site of one function of any module of ``strategies`` or ``verify``)
 and what kills it.  ``applied(m)`` runs the mutated code in this process for the
 duration of a ``with`` block: every reference to the mutated function — the
-symbolic exploration of ``verify.engine``, the exact re-check of ``verify.recheck``,
+symbolic exploration of ``verify.core.engine``, the exact re-check of ``verify.core.recheck``,
 methods of ``Ctx`` — then runs the mutant, so the proof and the re-check of a
 counterexample agree; the original code is restored on exit.  The proof runs in this
 process (``workers=1``): spawned workers would import the original code.
@@ -40,7 +40,7 @@ __all__ = ["BY_NAME", "CONTROLLER", "HIT", "MUTANTS", "VERIFIER", "Edit", "Hits"
 class Mutant:
     name: str
     edits: tuple[Edit, ...]
-    shapes: tuple[int, ...]  # indices into verify.domain.shapes() where the code is reached
+    shapes: tuple[int, ...]  # indices into verify.core.domain.shapes() where the code is reached
     what: str
     expect: str = ""  # the obligation expected to catch it
     equivalent: str = ""  # why no obligation can catch it (then it does not count)
@@ -57,8 +57,8 @@ def applied(m: Mutant) -> AbstractContextManager[Hits]:
 
 
 # --------------------------------------------------------------------------------------
-# The catalogue of controller mutants.  Shapes (verify.domain.shapes()): 0 R=CAV p=CAV alone; 1 with p+1 CAV;
-# 3 R=CAV p=CAT alone; 4 with p+1 CAV; 6 R=CAT p=CAT alone; 9 R=CAT p=CAV alone (lane
+# The catalogue of controller mutants.  Shapes (verify.core.domain.shapes()): 0 R=CAV p=CAV
+# alone; 1 with p+1 CAV; 3 R=CAV p=CAT alone; 4 with p+1 CAV; 6 R=CAT p=CAT alone; 9 R=CAT p=CAV alone (lane
 # change, no neighbours); 10 with q+1; 11 with q; 45 R=CAV p=CAV with p−1 CAV.
 # See benchmarks/mutants.py for the kill rate.
 #
@@ -176,8 +176,8 @@ CONTROLLER: tuple[Mutant, ...] = (
 
 # ---- verifier mutants ---------------------------------------------------------------
 # Each is a fault an independent review found that left every default test green.
-R_, RC, OB, KN, DM = ("verify.core.rules", "verify.recheck", "verify.obligations", "strategies.kinematics",
-                      "strategies.domain")
+R_, RC, OB, KN, DM = ("verify.core.rules", "verify.core.recheck", "verify.core.obligations",
+                      "strategies.kinematics", "strategies.domain")
 
 
 def _v(name: str, edit: Edit, what: str, *tests: str) -> Mutant:
@@ -249,7 +249,7 @@ class Outcome:
 def run(m: Mutant, timeout_ms: int = 10_000, obligation: str | None = None,
         shape_list: list | None = None) -> tuple[Outcome, dict]:
     """Prove ``reference`` with a controller mutant applied on its shapes (in this process)."""
-    from .domain import shapes
+    from .core.domain import shapes
     from .prove import prove
 
     if m.verifier and shape_list is None:

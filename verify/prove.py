@@ -15,12 +15,9 @@ from strategies.cases import CASE_IDS
 from strategies.controllers import decide_or_fallback
 from strategies.params import DEFAULT, Params
 
-from . import recheck
-from .core import pair
-from .core.shield import prove_shield
-from .counterexample import scenario, size
-from .domain import Domain, Shape, shapes
-from .engine import (
+from .core import pair, recheck
+from .core.domain import Domain, Shape, shapes
+from .core.engine import (
     Finding,
     Solver,
     candidates,
@@ -31,7 +28,9 @@ from .engine import (
     in_domain,
     state_names,
 )
-from .symbolic import PathResult
+from .core.shield import prove_shield
+from .core.symbolic import PathResult
+from .counterexample import scenario, size
 
 RANK = {"proved": 0, "unknown": 1, "counterexample": 2}
 
@@ -96,7 +95,7 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
 
     from strategies.arith import FLOAT, Undefined
 
-    from .recheck import neighbourhood as concrete
+    from .core.recheck import neighbourhood as concrete
 
     rng = random.Random(seed)
     names = state_names(shape)

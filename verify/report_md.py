@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .obligations import OBLIGATIONS, TRAFFIC
+from .core.obligations import OBLIGATIONS, TRAFFIC
 
 MARK = {"proved": "proved", "counterexample": "**CE**", "unknown": "unknown"}
 

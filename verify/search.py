@@ -25,7 +25,7 @@ import z3
 from strategies.controllers import PLAN_CHECK
 
 from .core.rules import Facts, ask, full
-from .symbolic import PathResult
+from .core.symbolic import PathResult
 
 RLIMIT_PER_MS = 1_000  # z3 resource units per "millisecond" of budget: about a millisecond here
 

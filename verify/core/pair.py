@@ -9,7 +9,7 @@ each, with any numbers):
     gaps_hold(lead, follow, L, lo, hi, s) ∧ s ≥ S_safe ∧ lo ≤ t ≤ hi (hi = ∞ too)
         ⇒ x_lead(t) − L − x_follow(t) ≥ S_safe,
 
-the positions read by ``verify.obligations.position_at`` (the obligations' own,
+the positions read by ``verify.core.obligations.position_at`` (the obligations' own,
 branch-free reading of a trajectory, not the closed form).  It is proved in three
 z3 families whose conjunction gives it:
 
@@ -36,8 +36,8 @@ from strategies.kinematics import Piece, Trajectory, gap_ge, windows
 from strategies.params import DEFAULT, Params
 from strategies.safety import check_spacing
 
-from ..obligations import position_at
-from ..symbolic import SymArith
+from .obligations import position_at
+from .symbolic import SymArith
 
 SEGMENTS = (1, 2, 3)  # constant; accel_for and fallback; ramp_profile (strategies.cases.Ctx)
 RLIMIT = 20_000_000

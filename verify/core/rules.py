@@ -1,7 +1,7 @@
 """The proof rules: the only code that turns solver answers into statuses (trusted core).
 
 SPEC §3: ``proved`` only when z3 answered unsat; a model becomes a ``counterexample``
-only after ``verify.recheck`` reproduced the violation by exact evaluation of the
+only after ``verify.core.recheck`` reproduced the violation by exact evaluation of the
 controller's own code at a state inside the domain; anything else is ``unknown``.
 
 Everything here is a rule that can *refuse*.  Which queries are asked, in what order,
@@ -35,10 +35,10 @@ from strategies.plan import Plan
 from strategies.safety import check_spacing
 from strategies.safety import occupancy as safety_occupancy
 
-from .. import recheck
-from ..domain import Domain, Shape
-from ..domain import conditions as domain_conditions
-from ..symbolic import PathResult, SymArith
+from . import recheck
+from .domain import Domain, Shape
+from .domain import conditions as domain_conditions
+from .symbolic import PathResult, SymArith
 
 
 @dataclass

@@ -40,7 +40,7 @@ from strategies.kinematics import Piece
 from strategies.params import DEFAULT, Params
 from strategies.shield import SOUND, Rule
 
-from ..symbolic import SymArith, explore
+from .symbolic import SymArith, explore
 
 PAIRS = (("CAV", "CAV"), ("CAV", "CAT"), ("CAT", "CAV"), ("CAT", "CAT"))
 PARTS = ("step.monitor.gap", "step.monitor.inv", "step.brake.gap", "step.brake.inv", "handback", "room")

@@ -143,7 +143,7 @@ class SymArith:
             # reference's own checks: the failing side raises ``Infeasible`` at once and
             # ends in ``fallback``, whose plan does not depend on how it got there.  It
             # is not explored here: ``exits`` records it, and the fallback plan is
-            # explored once, over the whole domain (``verify.engine.explore_shape``).
+            # explored once, over the whole domain (``verify.core.engine.explore_shape``).
             c, forced = True, True
             self.choices.append(c)
             self.exits.append(Exit(label, tuple(self.guards), tuple(self.axioms), b))

@@ -4,7 +4,7 @@ The driver: explore a shape's paths (``explore_shape``), state each obligation
 instance's violation as z3 formulas and hand it to the search (``discharge``).  The
 statuses follow SPEC §3 and are made by the rules of ``verify.core.rules`` alone:
 ``proved`` only when z3 answered unsat; a model becomes a ``counterexample`` only
-after ``verify.recheck`` reproduced the violation by exact evaluation of the
+after ``verify.core.recheck`` reproduced the violation by exact evaluation of the
 controller's own code; anything else is ``unknown``.  ``verify.search`` chooses the
 queries (heuristics).  The names other modules import from here are re-exported.
 """
@@ -20,10 +20,7 @@ from strategies.controllers import decide_or_fallback, fallback
 from strategies.params import DEFAULT, Params
 from strategies.plan import Plan, VehiclePlan
 
-from .core.rules import Facts, Finding, closed_form, finish, full, in_domain
-from .domain import Domain, Shape, symbolic_state
-from .obligations import Check, checks, everyone
-from .search import (
+from ..search import (
     RLIMIT_PER_MS,
     ROUNDS,
     Consts,
@@ -36,6 +33,9 @@ from .search import (
     model_values,
     tiered,
 )
+from .domain import Domain, Shape, symbolic_state
+from .obligations import Check, checks, everyone
+from .rules import Facts, Finding, closed_form, finish, full, in_domain
 from .symbolic import PathResult, SymArith, explore
 
 __all__ = ["RLIMIT_PER_MS", "ROUNDS", "Consts", "Finding", "Slicer", "Solver", "axioms_for", "candidates",
