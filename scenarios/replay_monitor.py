@@ -104,6 +104,8 @@ class Monitor:
                 if tr.requested or tr.li_to != li or tr.li_to == tr.li_from:
                     continue
                 i = tr.k_switch - tr.k0
+                if i >= len(tr.px):
+                    continue  # the change falls after the horizon: this run never makes it
                 ahead = (tr.k_switch - k) * self.dt
                 if self._unsafe_pair(tr.id, tr.px[i], tr.pv[i], vid, x + v * ahead, v):
                     return vid

@@ -133,3 +133,14 @@ def test_override_counts_as_the_first_decision(rp: Replayer) -> None:
     (d,) = res["decisions"]
     assert d["t"] == 0.0 and d["path"] == ["test"] and d["vehicle"] == "R"
     assert res["shield"] == []  # the monitor leaves an override alone
+
+
+def test_monitor_survives_a_lane_change_planned_after_the_horizon(rp: Replayer) -> None:
+    """A state of benchmarks/braking_replays.py (seed 0, scenario 13): a planned lane change
+    falls after the horizon while a vehicle outside the plan changes lanes.  The monitor
+    indexed the plan's samples past their end; the replay now runs to its verdict."""
+    doc = json.loads((Path(__file__).parent / "data" / "late-lane-change.json").read_text())
+    res = rp.run(validate(doc, "<late-change>"), "reference")
+    assert res["collisions"] == [] and res["verdict"] in ("safe", "no_merge")
+    assert len(res["decisions"]) >= 1
+
