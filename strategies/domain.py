@@ -21,13 +21,14 @@ class Domain:
     """Ranges of the state at the decision instant (SI units; SPEC §1 coordinates).
 
     Defaults are the paper's ranges: mainline speeds 60–100 km/h (§3.1, §3.2.2), ramp
-    speeds up to v_ramp, R on the ramp upstream of the acceleration lane, mainline
+    speeds up to v_ramp, R on the ramp or already on the acceleration lane (from where it
+    can still stop before L_b), mainline
     vehicles across the control zone and the acceleration lane, every initial same-lane
     gap ≥ S_safe and recoverable by comfortable braking.  ``post_merge`` is how long after
     t_merge ``gap.continuous`` looks: as long as the plan holds its vehicles.
     """
 
-    R_x: tuple[F, F] = (F(-390), F(-1))
+    R_x: tuple[F, F] = (F(-390), DEFAULT.L_b)
     R_v: tuple[F, F] = (F(10), DEFAULT.v_ramp)
     main_x: tuple[F, F] = (F(-700), F(300))
     main_v: tuple[F, F] = (DEFAULT.v_min, DEFAULT.v_max)
@@ -38,6 +39,7 @@ class Domain:
         d["initial_gaps"] = (f">= S_safe = {float(P.S_safe)} m in every lane (bumper to bumper), and a "
                              "follower closing in can keep S_safe braking at its comfortable decel: "
                              "gap - S_safe >= (v_f - v_l)^2 / (2 decel_f)")
+        d["R_stops"] = "R can stop before L_b at its decel: x_R + v_R^2 / (2 decel_R) <= L_b"
         d["inner_lane"] = "CAV only"
         d["vehicles"] = ("R; p with p-1, p+1 (outer) and q, q+1 (inner) each present or absent; every type; "
                          "any number of further vehicles in each lane, checked by the pair lemma")
@@ -65,6 +67,9 @@ def conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -
 
     R, p, pm1, pp1, q, qp1 = nb.R, nb.p, nb.pm1, nb.pp1, nb.q, nb.qp1
     cs = rng(R.x, *dom.R_x) + rng(R.v, *dom.R_v)
+    # R can still stop before the end of the acceleration lane at its decel (issue 9 §4).
+    b2 = 2 * P.types[R.vtype].decel
+    cs.append(ar.le(R.x * ar.num(b2) + R.v * R.v, ar.num(b2 * P.L_b)))
     for v in (p, pm1, pp1, q, qp1):
         if v is not None:
             cs += rng(v.x, *dom.main_x) + rng(v.v, *dom.main_v)
