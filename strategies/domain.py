@@ -21,15 +21,15 @@ class Domain:
     """Ranges of the state at the decision instant (SI units; SPEC §1 coordinates).
 
     Defaults are the paper's ranges: mainline speeds 60–100 km/h (§3.1, §3.2.2), ramp
-    speeds up to v_ramp, R on the ramp or already on the acceleration lane (from where it
+    speeds from 1 m/s up to v_ramp, R on the ramp or already on the acceleration lane (from where it
     can still stop before L_b), mainline
     vehicles across the control zone and the acceleration lane, every initial same-lane
-    gap ≥ S_safe and recoverable by comfortable braking.  ``post_merge`` is how long after
+    gap ≥ S_safe and recoverable by braking at Table 1 decel.  ``post_merge`` is how long after
     t_merge ``gap.continuous`` looks: as long as the plan holds its vehicles.
     """
 
     R_x: tuple[F, F] = (F(-390), DEFAULT.L_b)
-    R_v: tuple[F, F] = (F(10), DEFAULT.v_ramp)
+    R_v: tuple[F, F] = (F(1), DEFAULT.v_ramp)
     main_x: tuple[F, F] = (F(-700), F(300))
     main_v: tuple[F, F] = (DEFAULT.v_min, DEFAULT.v_max)
     post_merge: F = DEFAULT.plan_hold  # as long as the plan holds its vehicles
@@ -37,7 +37,7 @@ class Domain:
     def describe(self, P: Params = DEFAULT) -> dict:
         d = {k: [float(a) for a in v] if isinstance(v, tuple) else float(v) for k, v in asdict(self).items()}
         d["initial_gaps"] = (f">= S_safe = {float(P.S_safe)} m in every lane (bumper to bumper), and a "
-                             "follower closing in can keep S_safe braking at its comfortable decel: "
+                             "follower closing in can keep S_safe braking at its decel (Table 1): "
                              "gap - S_safe >= (v_f - v_l)^2 / (2 decel_f)")
         d["R_stops"] = "R can stop before L_b at its decel: x_R + v_R^2 / (2 decel_R) <= L_b"
         d["inner_lane"] = "CAV only"
@@ -52,7 +52,7 @@ class Domain:
 
 
 def apart(ar: Arith, P: Params, lead: Vehicle, follow: Vehicle) -> list[Bool]:
-    """S_safe, and a follower closing in can still keep it by braking comfortably
+    """S_safe, and a follower closing in can still keep it by braking at its decel
     (g − S ≥ Δv² / 2b_f): a state on a collision course no controller can undo — e.g.
     p+1 1.3 m behind p and 8 m/s faster — is not admissible."""
     g, dv = lead.x - ar.num(P.types[lead.vtype].length) - follow.x, follow.v - lead.v

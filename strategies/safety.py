@@ -47,7 +47,7 @@ def check_spacing(ar: Arith, P: Params) -> Num:
 
 def recoverable(ar: Arith, P: Params, gap: Num, dv: Num, decel: Num) -> Bool:
     """A follower closing in at dv = v_f − v_l on a leader that keeps its speed can still
-    keep S_safe braking at its comfortable ``decel``: gap − S_safe ≥ dv² / (2 decel).
+    keep S_safe braking at ``decel``: gap − S_safe ≥ dv² / (2 decel).
     The proofs' domain demands it of the initial state, the replay's runtime monitor
     (Ref-12) of a planned vehicle behind traffic outside its plan, the experiment of a
     hand-over between two plans."""

@@ -186,7 +186,7 @@ def test_plan_check_rejects_a_violated_pair() -> None:
 #: The documented ranges (``strategies.domain.Domain``, printed in every proof report):
 #: R on the ramp from -390 m to -1 m at 10 m/s to v_ramp; mainline vehicles from -700 m
 #: to 300 m at v_min to v_max.  A domain may grow; these edges must stay inside.
-EDGES = {"R.x": (F(-390), F(150)), "R.v": (F(10), P.v_ramp), "p.x": (F(-700), F(300)),
+EDGES = {"R.x": (F(-390), F(150)), "R.v": (F(1), P.v_ramp), "p.x": (F(-700), F(300)),
          "p.v": (P.v_min, P.v_max)}
 
 
