@@ -88,7 +88,9 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     corner_files = [str(p) for c in ("paper", "reference")
                     for p in sorted((REPORTS / "corners" / c).glob("*.json"))]
     if corner_files:
-        for ctl in ("paper", "reference"):
+        # ``none`` too: a gap violation of reference's replay that no-control traffic also
+        # has (IDM between vehicles reference left alone) is not reference's doing.
+        for ctl in ("paper", "reference", "none"):
             replays["corners"][ctl] = replay_files(corner_files, ctl, _bar(f"corners with {ctl}"))
     wfiles = [str(p) for p in sorted((REPORTS / "witnesses" / "reference").glob("*.json"))]
     replays["witnesses"] = {"reference": replay_files(wfiles, "reference", _bar("witnesses"))
@@ -154,8 +156,11 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
     # lies later) — not unsafe, but counted and reported.
     generated = replays["corners"].get("reference", []) + replays["witnesses"]["reference"]
     waiting = [r for r in generated if r["verdict"] == "no_merge"]
+    baseline = {r["source"]: r for r in replays["corners"].get("none", [])}
+    as_none = [r for r in generated if r["verdict"] == "gap_violation" and also_without_control(
+        r, baseline.get(r["source"]))]
     for r in generated:
-        if r["verdict"] != "safe" and r not in waiting:
+        if r["verdict"] != "safe" and r not in waiting and r not in as_none:
             short.append(f"reference replay of {r['source']}: {r['verdict']}")
     for ctl, rs in replays["corpus"].items():
         for r in rs:
@@ -179,9 +184,18 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
                     "reference_no_merge_on_corner_states": sum(
                         1 for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"),
                     "corner_states": len(replays["corners"].get("reference", [])),
+                    "reference_gap_violations_none_has_too": [r["source"] for r in as_none],
                     # SPEC §3 scope: every decision a replay hands the controller, in the domain?
                     "decisions": len(decisions), "decisions_outside_domain": outside},
     }
+
+
+def also_without_control(r: dict, none: dict | None) -> bool:
+    """Every pair below S_safe in reference's replay is below S_safe without control too."""
+    if none is None or r["collisions"]:
+        return False
+    pairs = {(g["leader"], g["follower"]) for g in none["gap_violations"]}
+    return all((g["leader"], g["follower"]) in pairs for g in r["gap_violations"])
 
 
 def genuine_witnesses(proof: dict, replays: list[dict]) -> None:
