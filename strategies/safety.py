@@ -90,8 +90,12 @@ def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePla
     """``fv`` keeps the check spacing behind ``lv`` wherever both are in ``lane`` until H
     (None: for good), in closed form; a vehicle outside the plan is in ``lane`` throughout."""
     def occ(v: VehiclePlan) -> tuple[Num, Num | None]:
-        o = occupancy(ar, P, plan, v.id, lane) if v.id in plan.ids else None
-        return o if o is not None else (ar.num(0), None)
+        if v.id not in plan.ids:
+            return (ar.num(0), None)
+        o = occupancy(ar, P, plan, v.id, lane)
+        if o is None:  # a caller's slip, not a pair that never meets: refuse, do not pass
+            raise ValueError(f"{v.id} never uses lane {lane}")
+        return o
 
     lo, hi = common(ar, *occ(lv), *occ(fv))
     if H is not None:

@@ -130,9 +130,9 @@ def verification(result: dict) -> str:
                   + ", ".join(f"`{s}`" for s in v["reference_gap_violations_none_has_too"]) + "."]
     if "decisions" in v:
         lines += ["", f"Decisions the replays handed a controller: {v['decisions']}; outside the domain "
-                  f"(`strategies.domain.in_domain`): {v['decisions_outside_domain']} (R slowed below the "
-                  "domain's R_v or onto the acceleration lane while it waits, mainline vehicles out of "
-                  "range: the domain does not reach them yet)."]
+                  f"(`strategies.domain.in_domain`): {v['decisions_outside_domain']} (mostly R waiting at "
+                  "low speed or close to the lane's end, or mainline vehicles outside the domain's ranges: "
+                  "the domain does not reach them yet)."]
     return "\n".join(lines) + "\n"
 
 
