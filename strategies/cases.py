@@ -20,6 +20,7 @@ from .arith import Arith, Bool, Num
 from .kinematics import Trajectory
 from .params import Params
 from .plan import Plan, VehiclePlan
+from .shield import room_spacing
 from .state import Neighbourhood, Vehicle, ramp_arrival, t_normal
 
 #: SPEC §2 case ids, in the order reports list them (``gap.accept`` is not built yet).
@@ -58,6 +59,16 @@ class Ctx:
     def S(self) -> Num:
         """S_safe of Eq (1) in the formulas; Ref-10: reference plans to S_safe + plan_margin."""
         return self.c(self.P.S_safe + (self.P.plan_margin if self.sound else 0))
+
+    def space(self, f: Vehicle, lead: Vehicle, v: Num) -> Num:
+        """The gap a formula plans from follower f to ``lead``, f ending at speed v (or
+        below) behind a leader ending no slower.  ``paper``: S_safe of Eq (1).  Ref-14:
+        ``reference`` plans Room_ρ for the runtime shield of the braking model
+        (``strategies.shield.room_spacing``) plus ``plan_margin`` — the paper's 1.24 m
+        cannot be kept by a truck behind a car that brakes (SPEC §7)."""
+        if not self.sound:
+            return self.S
+        return self.c(self.P.plan_margin) + room_spacing(self.ar, self.P, f.vtype, lead.vtype, v)
 
     @property
     def tie(self) -> Num:
@@ -129,8 +140,10 @@ def heavy_flow(x: Ctx, nb: Neighbourhood) -> bool:
 def lane_change(x: Ctx, nb: Neighbourhood) -> Plan:
     """Fig. 2: S_f = x_q − L_q − x_p and S_b = x_p − L_p − x_{q+1} choose 1), 2), "4)" or 4)."""
     ar, S, p, q, qp1 = x.ar, x.S, nb.p, nb.q, nb.qp1
-    f_ok = q is None or ar.decide(ar.le(S, q.x - x.length(q) - p.x), "lc.S_f>=S_safe")
-    b_ok = qp1 is None or ar.decide(ar.le(S, p.x - x.length(p) - qp1.x), "lc.S_b>=S_safe")
+    S_pq = x.space(p, q, p.v) if q is not None else S  # p behind q once in the inner lane
+    S_qp = x.space(qp1, p, p.v) if qp1 is not None else S  # q+1 behind p, ending no faster
+    f_ok = q is None or ar.decide(ar.le(S_pq, q.x - x.length(q) - p.x), "lc.S_f>=S_safe")
+    b_ok = qp1 is None or ar.decide(ar.le(S_qp, p.x - x.length(p) - qp1.x), "lc.S_b>=S_safe")
     if not (f_ok or b_ok):
         return adjust_p(x, nb)
     case = "lc.direct" if f_ok and b_ok else ("lc.rear_yields" if f_ok else "lc.front_speeds")
@@ -152,7 +165,7 @@ def lane_change(x: Ctx, nb: Neighbourhood) -> Plan:
         traj = x.const(qp1)
         if case == "lc.rear_yields" or x.sound:
             # Eq (4): a_decel^{q+1} >= 2 (v_{q+1} t − v_p t − S_{q+1} + S_p + L_CAV + S_safe) / t².
-            d = ar.div(2 * (qp1.v * t_lc - p.v * t_lc + qp1.x + S_p + x.length(p) + S), t_lc * t_lc, "(4)")
+            d = ar.div(2 * (qp1.v * t_lc - p.v * t_lc + qp1.x + S_p + x.length(p) + S_qp), t_lc * t_lc, "(4)")
             if x.sound:  # Ref-2: q+1 ends no faster than p, and never "decelerates" negatively
                 d = ar.max(ar.max(d, ar.div(qp1.v - p.v + x.tie, t_lc, "(4)")), zero)
             traj = x.accel_for(qp1, -d, t_lc)
@@ -165,7 +178,7 @@ def lane_change(x: Ctx, nb: Neighbourhood) -> Plan:
                 t_b = ar.div(-qp1.x - S_p - S - x.length(p), qp1.v - p.v, "(5)")
                 t_lc = ar.pick(zero, ar.min(t_lc, t_b), ar.min(t_lc, t_b), "(5)")
             # Eq (6): a_accel^q >= 2 (S_q + S_safe + L_CAV − S_p + (v_p − v_q) t) / t².
-            a = ar.div(2 * (-q.x + S + x.length(q) - S_p + (p.v - q.v) * t_lc), t_lc * t_lc, "(6)")
+            a = ar.div(2 * (-q.x + S_pq + x.length(q) - S_p + (p.v - q.v) * t_lc), t_lc * t_lc, "(6)")
             if x.sound:  # Ref-3: q ends no slower than p, so p cannot close on it later
                 a = ar.max(ar.max(a, ar.div(p.v + x.tie - q.v, t_lc, "(6)")), zero)
             traj = x.accel_for(q, a, t_lc)
@@ -180,17 +193,19 @@ def merge_gap(x: Ctx, nb: Neighbourhood, vehicles: list[VehiclePlan]) -> Plan:
     R runs at its original speed to x = 0, then at its maximum acceleration until it
     matches v_p (§3.2.1); t_r and x_R(t_merge) from Eq (13), (14), (19).
     """
-    ar, S, R, p, pm1, pp1 = x.ar, x.S, nb.R, nb.p, nb.pm1, nb.pp1
+    ar, R, p, pm1, pp1 = x.ar, nb.R, nb.p, nb.pm1, nb.pp1
     zero = x.c(0)
     t_n, t_r, x_m = ramp_arrival(ar, x.P, R, p.v)
     x.require(ar.lt(zero, t_r), "t_merge > 0")
     lead_short = follow_short = False
     if pm1 is not None:
         S_lead = pm1.x + pm1.v * t_r - x_m - x.length(pm1)  # Eq (8), p−1 at original speed
-        lead_short = ar.decide(ar.lt(S_lead, S), "gap.S_p-1|R<S_safe")
+        S_RL = x.space(R, pm1, p.v)
+        lead_short = ar.decide(ar.lt(S_lead, S_RL), "gap.S_p-1|R<S_safe")
     if pp1 is not None:
         S_follow = x_m - (pp1.x + pp1.v * t_r) - x.length(R)  # Eq (11), p+1 at original speed
-        follow_short = ar.decide(ar.lt(S_follow, S), "gap.S_R|p+1<S_safe")
+        S_FR = x.space(pp1, R, p.v)
+        follow_short = ar.decide(ar.lt(S_follow, S_FR), "gap.S_R|p+1<S_safe")
     if pm1 is None:
         x.path += ["gap.no_leader"] + (["gap.follow_decel"] if follow_short else [])
     else:
@@ -200,7 +215,7 @@ def merge_gap(x: Ctx, nb: Neighbourhood, vehicles: list[VehiclePlan]) -> Plan:
     if pm1 is not None:
         a = zero
         if lead_short:
-            dS = S - S_lead  # Eq (7)
+            dS = S_RL - S_lead  # Eq (7)
             # Eq (9) prints a = ΔS / t_r, which is m/s, not an acceleration.  Ref-4: to move
             # ΔS further within t_r at constant acceleration takes a = 2 ΔS / t_r².
             a = ar.div(2 * dS, t_r * t_r, "(9)") if x.sound else ar.div(dS, t_r, "(9)")
@@ -210,7 +225,7 @@ def merge_gap(x: Ctx, nb: Neighbourhood, vehicles: list[VehiclePlan]) -> Plan:
     if pp1 is not None:
         d = zero
         if follow_short:
-            dS = S - S_follow  # Eq (10); Eq (12) as printed: a = ΔS / t_r (Ref-4)
+            dS = S_FR - S_follow  # Eq (10); Eq (12) as printed: a = ΔS / t_r (Ref-4)
             d = ar.div(2 * dS, t_r * t_r, "(12)") if x.sound else ar.div(dS, t_r, "(12)")
         if x.sound:  # Ref-5: p+1 ends no faster than R
             d = ar.max(d, ar.div(pp1.v - p.v + x.tie, t_r, "(12)"))
@@ -227,7 +242,7 @@ def adjust_p(x: Ctx, nb: Neighbourhood) -> Plan:
     """R merges between p and p+1: R's acceleration time from Eq (22), p's acceleration
     from Eq (23); R accelerates at its predetermined (maximum) acceleration."""
     x.path.append("adjust.p")
-    ar, S, R, p, pp1 = x.ar, x.S, nb.R, nb.p, nb.pp1
+    ar, R, p, pp1 = x.ar, nb.R, nb.p, nb.pp1
     zero = x.c(0)
     a_R = x.accel(R)
     v0 = R.v
@@ -239,7 +254,8 @@ def adjust_p(x: Ctx, nb: Neighbourhood) -> Plan:
     if pp1 is not None:
         # Eq (22): R stays S_safe ahead of p+1 (at its original speed) at t_merge.
         dv = v0 - pp1.v
-        rad = dv * dv + 2 * a_R * (pp1.x + x.length(R) + S + pp1.v * t_n - x_s)
+        # p+1 only slows down (Ref-6), so its speed now bounds the one it ends at.
+        rad = dv * dv + 2 * a_R * (pp1.x + x.length(R) + x.space(pp1, R, pp1.v) + pp1.v * t_n - x_s)
         # Ref-9: a negative radicand means the gap to p+1 holds for every t (no bound).
         if not x.sound or ar.decide(ar.le(zero, rad), "adjust.rad22>=0"):
             lo = ar.max(lo, ar.div(ar.sqrt(rad, "(22)") - dv, a_R, "(22)"))
@@ -251,7 +267,7 @@ def adjust_p(x: Ctx, nb: Neighbourhood) -> Plan:
     t_r = t_n + t_acc  # Eq (19)
     x.require(ar.lt(zero, t_r), "t_merge > 0")
     # Eq (23): a_p >= 2 (x_R(t_merge) + S_safe + L_CAV − x_p − v_p t_r) / t_r²; take the minimum.
-    a_p = ar.div(2 * (x_m + S + x.length(p) - p.x - p.v * t_r), t_r * t_r, "(23)")
+    a_p = ar.div(2 * (x_m + x.space(R, p, v_merge) + x.length(p) - p.x - p.v * t_r), t_r * t_r, "(23)")
     if x.sound:  # Ref-6: with Eq (17), p ends no slower than R
         a_p = ar.max(a_p, ar.div(v_merge + x.tie - p.v, t_r, "(17)"))
     vehicles = [planned(p, "outer", x.accel_for(p, a_p, t_r))]
@@ -274,14 +290,14 @@ def ramp_adjust(x: Ctx, nb: Neighbourhood, case: str) -> Plan:
     """Eq (24)–(30) (``ramp.adjust``); with L_p = L_CAT it is Eq (31)–(32)
     (``catcat.ramp_adjust``); for a CAV R (``cav.ramp_adjust``) L_R = L_CAV."""
     x.path.append(case)
-    ar, S, R, p, pp1 = x.ar, x.S, nb.R, nb.p, nb.pp1
+    ar, R, p, pp1 = x.ar, nb.R, nb.p, nb.pp1
     zero = x.c(0)
     v0 = R.v
     x_s = ar.max(R.x, zero)
     t_n = t_normal(ar, R)
     v_R = p.v - x.tie  # Ref-13: R ends a margin slower than the p it follows (paper: v_p)
     # Eq (27)/(32): a' <= (v_p − v0)² / (2 (S_safe + L_p − x_p − v_p |x_R|/v0)).
-    D = S + x.length(p) + x_s - p.x - p.v * t_n
+    D = x.space(R, p, v_R) + x.length(p) + x_s - p.x - p.v * t_n
     if x.sound:
         # Ref-8: R must really accelerate (v_p > v0) for Eq (24)–(25) to describe it; for
         # D <= 0 every a' keeps the gap to p (the printed bound is then negative or
@@ -300,10 +316,11 @@ def ramp_adjust(x: Ctx, nb: Neighbourhood, case: str) -> Plan:
     if pp1 is not None:
         S_follow = x_m - (pp1.x + pp1.v * t_r) - x.length(R)  # Eq (29) at original speed
         d = zero
-        if ar.decide(ar.lt(S_follow, S), "ramp.S_R|p+1<S_safe"):
+        S_FR = x.space(pp1, R, v_R)
+        if ar.decide(ar.lt(S_follow, S_FR), "ramp.S_R|p+1<S_safe"):
             x.path.append("ramp.follow_decel")
             # Eq (30): a_decel^{p+1} >= 2 (S_safe + L_R + x_{p+1} + v_{p+1} t_r − x_R(t_merge)) / t_r².
-            d = ar.div(2 * (S + x.length(R) + pp1.x + pp1.v * t_r - x_m), t_r * t_r, "(30)")
+            d = ar.div(2 * (S_FR + x.length(R) + pp1.x + pp1.v * t_r - x_m), t_r * t_r, "(30)")
         if x.sound:  # Ref-5: p+1 ends no faster than R
             d = ar.max(d, ar.div(pp1.v - v_R + x.tie, t_r, "(30)"))
         vehicles.append(planned(pp1, "outer", x.accel_for(pp1, -d, t_r)))

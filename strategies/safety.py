@@ -12,6 +12,7 @@ from .arith import Arith, Bool, Num
 from .kinematics import Trajectory, common, gaps_hold
 from .params import Params
 from .plan import Plan, VehiclePlan
+from .shield import rooms_hold
 from .state import MergeState
 
 
@@ -79,16 +80,22 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
     # closing in on its leader when its own driving takes over.  Final speeds the plan
     # orders on purpose are ordered with a margin (Ref-13), so the test of the unbounded
     # tail is not decided by rounding.
+    # The braking model (SPEC §7): the follower keeps Room_ρ (``strategies.shield``) along
+    # the predicted motion, so the runtime shield stays silent while traffic behaves as
+    # predicted and, by the ``shield`` proof, keeps S_safe whatever it does instead.
     for lane, lead, follow in lane_pairs(plan):
         lv, fv = plan.vehicle(lead), plan.vehicle(follow)
         out.append((f"gap:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane, None)))
+        out.append((f"room:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane, None, room=True)))
     return out
 
 
 def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
-               H: Num | None) -> Bool:
+               H: Num | None, room: bool = False) -> Bool:
     """``fv`` keeps the check spacing behind ``lv`` wherever both are in ``lane`` until H
-    (None: for good), in closed form; a vehicle outside the plan is in ``lane`` throughout."""
+    (None: for good), in closed form; a vehicle outside the plan is in ``lane`` throughout.
+    ``room``: and Room_ρ of ``fv`` at that spacing (``shield.rooms_hold``, the braking
+    model's plan-time condition)."""
     def occ(v: VehiclePlan) -> tuple[Num, Num | None]:
         if v.id not in plan.ids:
             return (ar.num(0), None)
@@ -100,7 +107,11 @@ def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePla
     lo, hi = common(ar, *occ(lv), *occ(fv))
     if H is not None:
         hi = H if hi is None else ar.min(hi, H)
-    ok = gaps_hold(ar, lv.traj, fv.traj, ar.num(P.types[lv.vtype].length), lo, hi, check_spacing(ar, P))
+    L = ar.num(P.types[lv.vtype].length)
+    if room:
+        ok = rooms_hold(ar, P, lv.traj, fv.traj, L, lo, hi, fv.vtype, lv.vtype, None, check_spacing(ar, P))
+    else:
+        ok = gaps_hold(ar, lv.traj, fv.traj, L, lo, hi, check_spacing(ar, P))
     nonempty = ar.lt(lo, hi) if hi is not None else ar.le(lo, lo)
     return ar.or_(ar.not_(nonempty), ok)
 
@@ -133,7 +144,11 @@ def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> l
                 up = VehiclePlan(u.id, u.vtype, lane, Trajectory.constant(ar, u.x, u.v))
                 # Until the hand-over H only: traffic outside the plan is IDM's afterwards,
                 # and the pair must be recoverable then (the domain's initial condition).
-                ahead = [pair_holds(ar, P, plan, up, vp, lane, H), pair_holds(ar, P, plan, vp, up, lane, H)]
+                # Either order: the gap (constant model) and the follower's Room_ρ (braking
+                # model; an unplanned follower's own, the responsible driver of SPEC §7).
+                ahead = [ar.and_(pair_holds(ar, P, plan, lv, fv, lane, H),
+                                 pair_holds(ar, P, plan, lv, fv, lane, H, room=True))
+                         for lv, fv in ((up, vp), (vp, up))]
                 if H is not None and stays(vp, lane):
                     ahead = [ar.and_(ahead[0], handover(ar, P, up, vp, H)),
                              ar.and_(ahead[1], handover(ar, P, vp, up, H))]

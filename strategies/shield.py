@@ -83,8 +83,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
-from .arith import Arith, Bool, Num
-from .kinematics import Piece, Trajectory, common
+from .arith import Arith, Bool, ExactArith, Num
+from .kinematics import Piece, Trajectory, windows
 from .params import Params
 
 HALF = Fraction(1, 2)
@@ -273,15 +273,25 @@ def room_ge(ar: Arith, P: Params, lead: Piece, follow: Piece, L_l: Num, lo: Num,
 def rooms_hold(ar: Arith, P: Params, lead: Trajectory, follow: Trajectory, L_l: Num, lo: Num,
                hi: Num | None, f_type: str, l_type: str, a: Num | None = None, s: Num | None = None,
                rule: Rule = SOUND) -> Bool:
-    """Branch-free: ``room_ge`` on every piece pair's share of [lo, hi] (as
-    ``kinematics.gaps_hold`` does for gaps): the plan-time check for a planned follower."""
-    conds = []
-    for pl in lead.pieces(ar):
-        for pf in follow.pieces(ar):
-            c0, c1 = common(ar, *common(ar, pl.t0, pl.t1, pf.t0, pf.t1), lo, hi)
-            empty = ar.lt(c1, c0) if c1 is not None else ar.not_(ar.le(c0, c0))
-            conds.append(ar.or_(empty, room_ge(ar, P, pl, pf, L_l, c0, c1, f_type, l_type, a, s, rule)))
-    return ar.and_(*conds)
+    """Branch-free: ``room_ge`` on every piece pair's window of [lo, hi] — the windows of
+    ``kinematics.windows``, so the pair lemma's ``pair.cover`` covers this check too: the
+    plan-time check for a follower (``strategies.safety``)."""
+    return ar.and_(*[ar.or_(empty, room_ge(ar, P, pl, pf, L_l, c0, c1, f_type, l_type, a, s, rule))
+                     for pl, pf, c0, c1, empty in windows(ar, lead, follow, lo, hi)])
+
+
+def room_spacing(ar: Arith, P: Params, f_type: str, l_type: str, v: Num) -> Num:
+    """S_safe + D̂(v): the spacing ``reference`` plans a gap to, for a follower ending at
+    speed v ∈ [0, v_max] behind a leader ending no slower — Room_ρ(A_f) then holds in the
+    tail.  D_ρ(v_f, v_l) falls as v_l grows, so the equal-speed D(v) = D_ρ(v, v) bounds
+    every such tail; it grows with v_f, so a speed bound of the follower may stand in for
+    v.  D(v) is a quadratic in v with leading coefficient c_f − c_l ≥ 0 (b' ≤ b_l), so its
+    chord D̂ over [0, v_max] bounds it from above and is > 0; it is D itself wherever
+    c_f = c_l (every type pair but a CAT behind a CAV).  Linear in v, so the case formulas
+    stay of the paper's degree."""
+    ex = ExactArith()
+    d0, d1 = (room_distance(ex, P, f_type, l_type, ex.num(u), ex.num(u)).lo for u in (0, P.v_max))
+    return ar.num(P.S_safe + d0) + ar.num((d1 - d0) / P.v_max) * v
 
 
 def step_state(ar: Arith, P: Params, x: Num, v: Num, a: Num, t: Num) -> tuple[Num, Num]:

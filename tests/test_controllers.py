@@ -21,6 +21,7 @@ from strategies.cases import Ctx, plan_for
 from strategies.controllers import fallback, plan
 from strategies.params import DEFAULT as P
 from strategies.safety import failing
+from strategies.shield import room_spacing
 from strategies.state import MergeState, Vehicle, candidates, neighbourhood, ramp_arrival
 
 CORPUS = Path(__file__).resolve().parents[1] / "scenarios" / "corpus"
@@ -126,6 +127,10 @@ def eq9_state(x_R: F) -> tuple[MergeState, F]:
     return MergeState(R, (p, pm1), ()), t_r.lo
 
 
+#: What reference plans R (CAT) behind p−1 (CAV) to at 18 m/s (Ref-14).
+REF_SPACING = P.plan_margin + room_spacing(EX, P, "CAT", "CAV", EX.num(18)).lo
+
+
 def gap_at_merge(pl, ar=EX) -> F:
     t = pl.merge_time
     lead, R = pl.vehicle("pm1").traj, pl.vehicle("R").traj
@@ -153,8 +158,9 @@ def test_eq9_short_merge_gives_less_than_delta_s() -> None:
     assert gap_at_merge(pl["paper"]) == F(1, 2) + dS * t_r / 2
     assert gap_at_merge(pl["paper"]) < P.S_safe
     assert failing(EX, P, pl["paper"])  # paper's plan breaks the plan check
-    # reference (Ref-4: a = 2 ΔS' / t_r², ΔS' to S_safe + margin) meets S_safe + plan_margin exactly
-    assert gap_at_merge(pl["reference"]) == P.S_safe + P.plan_margin
+    # reference (Ref-4: a = 2 ΔS' / t_r², ΔS' to its spacing) meets that spacing exactly:
+    # Room_ρ for a CAT behind a CAV at 18 m/s (Ref-14), far more than S_safe
+    assert gap_at_merge(pl["reference"]) == REF_SPACING > P.S_safe + 8
 
 
 def test_eq9_long_merge_overshoots_delta_s() -> None:
@@ -164,7 +170,7 @@ def test_eq9_long_merge_overshoots_delta_s() -> None:
     dS = P.S_safe - F(1, 2)
     # the printed formula's distance is ΔS t_r / 2, not ΔS: here more than asked for
     assert gap_at_merge(pl["paper"]) == F(1, 2) + dS * t_r / 2 > P.S_safe
-    assert gap_at_merge(pl["reference"]) == P.S_safe + P.plan_margin
+    assert gap_at_merge(pl["reference"]) == REF_SPACING
     a_paper = pl["paper"].vehicle("pm1").traj.segments[0][1]
     assert a_paper == EX.num(dS / t_r)  # m/s used as m/s²
 

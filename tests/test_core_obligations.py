@@ -165,11 +165,15 @@ def test_plan_check_rejects_a_violated_pair() -> None:
     p = VehiclePlan("p", "CAT", "outer", traj(50, 20))
     order = {"outer": ("p", "pp1"), "inner": ("pp1",)}
     closing = VehiclePlan("pp1", "CAV", "outer", traj(40, 20, (0, 1), (4, 0)), n(10), "inner")
-    keeping = VehiclePlan("pp1", "CAV", "outer", traj(40, 20), n(10), "inner")
+    keeping = VehiclePlan("pp1", "CAV", "outer", traj(35, 20), n(10), "inner")
+    tight = VehiclePlan("pp1", "CAV", "outer", traj(40, 20), n(10), "inner")
     got = verdicts(p, closing, order=order)
-    assert got["gap:outer:pp1->p"] is False
-    assert all(ok for name, ok in got.items() if name != "gap:outer:pp1->p")
+    assert got["gap:outer:pp1->p"] is False and got["room:outer:pp1->p"] is False
+    assert all(ok for name, ok in got.items() if not name.endswith(":outer:pp1->p"))
     assert all(verdicts(p, keeping, order=order).values())
+    # 3 m at equal speeds keeps S_safe, not the braking model's room (about 4.4 m at 20 m/s)
+    got = verdicts(p, tight, order=order)
+    assert got["gap:outer:pp1->p"] is True and got["room:outer:pp1->p"] is False
     # The same with p+1 staying in the lane: the interval [0, inf) has no end.
     stays = VehiclePlan("pp1", "CAV", "outer", traj(40, 20, (0, F(1, 10)), (4, 0)))
     assert verdicts(p, stays, order={"outer": ("p", "pp1")})["gap:outer:pp1->p"] is False

@@ -28,6 +28,7 @@ from .core.engine import (
     in_domain,
     state_names,
 )
+from .core.obligations import TRAFFIC
 from .core.shield import prove_shield
 from .core.symbolic import PathResult
 from .counterexample import scenario, size
@@ -194,8 +195,9 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
     return report, results
 
 
-def applicable(path: tuple[str, ...], only: str | None) -> list[str]:
-    """The obligations every path of this kind must have been checked for (SPEC §3)."""
+def applicable(path: tuple[str, ...], only: str | None) -> list[tuple[str, str]]:
+    """The (obligation, traffic model) every path of this kind must have been checked for
+    (SPEC §3; each gap.* in both models of §7)."""
     if not path:
         return []
     obs = ["speed", "lane.end"]
@@ -203,19 +205,21 @@ def applicable(path: tuple[str, ...], only: str | None) -> list[str]:
         obs += ["gap.merge", "gap.continuous"]
     if path[0].startswith("lc."):
         obs.append("gap.lane_change")
-    return [o for o in obs if only in (None, o)]
+    models = {o: TRAFFIC if o.startswith("gap.") else TRAFFIC[:1] for o in obs}
+    return [(o, m) for o in obs if only in (None, o) for m in models[o]]
 
 
 def assemble(controller: str, dom: Domain, P: Params, results: list[ShapeResult], case: str | None,
              obligation: str | None, seconds: float) -> dict:
-    agg: dict[tuple[str, tuple[str, ...]], dict] = {}
+    agg: dict[tuple[str, tuple[str, ...], str], dict] = {}
     for res in results:
         for f in res.findings:
             if case and case not in f.path:
                 continue
-            key = (f.obligation, f.path)
-            e = agg.setdefault(key, {"id": f.obligation, "path": list(f.path), "status": "proved",
-                                     "seconds": 0.0, "counterexample": None, "instances": 0, "_best": None})
+            key = (f.obligation, f.path, f.traffic)
+            e = agg.setdefault(key, {"id": f.obligation, "path": list(f.path), "traffic": f.traffic,
+                                     "status": "proved", "seconds": 0.0, "counterexample": None,
+                                     "instances": 0, "_best": None})
             e["instances"] += 1
             e["seconds"] += f.seconds
             if RANK[f.status] > RANK[e["status"]]:
@@ -227,23 +231,24 @@ def assemble(controller: str, dom: Domain, P: Params, results: list[ShapeResult]
                     e["_best"] = cand
     # An obligation that applies to an explored path but produced no instance is unknown,
     # not absent: a verifier that stops stating a check must not read as a clean table.
-    for path in {p for ob, p in agg if ob == "actuation"}:  # paths with a plan to check
-        for ob in applicable(path, obligation):
-            agg.setdefault((ob, path), {"id": ob, "path": list(path), "status": "unknown", "seconds": 0.0,
-                                        "counterexample": None, "instances": 0, "_best": None,
-                                        "note": "applies to this path, but no instance was checked"})
+    for path in {p for ob, p, _ in agg if ob == "actuation"}:  # paths with a plan to check
+        for ob, model in applicable(path, obligation):
+            agg.setdefault((ob, path, model), {
+                "id": ob, "path": list(path), "traffic": model, "status": "unknown", "seconds": 0.0,
+                "counterexample": None, "instances": 0, "_best": None,
+                "note": "applies to this path, but no instance was checked"})
     entries = []
-    for (ob, path), e in sorted(agg.items(), key=lambda kv: (kv[0][1], kv[0][0])):
+    for (ob, path, model), e in sorted(agg.items(), key=lambda kv: (kv[0][1], kv[0][0], kv[0][2])):
         best = e.pop("_best")
         if best is not None:
             f: Finding = best[1]
+            tag = "-braking" if model == "braking" else ""
             e["counterexample"] = scenario(
-                f"{controller}-{ob}-{'-'.join(path)}".replace(".", "_"),
-                f"{ob} fails on path {list(path)} ({f.detail}); margin "
+                f"{controller}-{ob}{tag}-{'-'.join(path)}".replace(".", "_"),
+                f"{ob} ({model} traffic) fails on path {list(path)} ({f.detail}); margin "
                 f"{'n/a' if f.margin is None else f'{f.margin:.4f} m'}; {f.note}; shape {f.shape.key}",
                 f.shape, f.values)  # type: ignore[arg-type]
         e["seconds"] = round(e["seconds"], 3)
-        e["traffic"] = "constant"
         entries.append(e)
     if obligation in (None, "coverage") and not case:
         errs = [f"{r.shape.key}: {e}" for r in results for e in r.errors]

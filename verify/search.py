@@ -177,7 +177,7 @@ class Slicer:
                 if not lab.removeprefix("not ").startswith("ref." + PLAN_CHECK)]
 
 
-def hints(obligation: str, detail: str) -> set[str]:
+def hints(obligation: str, detail: str, traffic: str = "constant") -> set[str]:
     """Labels of reference's own checks that an obligation instance rests on."""
     if obligation in ("actuation", "speed") and ":" not in detail and " " not in detail:
         return {f"ref.plan.{obligation}:{detail}"}
@@ -189,7 +189,8 @@ def hints(obligation: str, detail: str) -> set[str]:
         pair = detail.split(":")[-1]
         lane = {"gap.merge": "outer", "gap.lane_change": "inner"}.get(obligation) or detail.split(":")[0]
         a, b = pair.split("~")
-        return {f"ref.plan.gap:{lane}:{a}->{b}", f"ref.plan.gap:{lane}:{b}->{a}", f"ref.plan.speed:{a}",
+        kind = "room" if traffic == "braking" else "gap"
+        return {f"ref.plan.{kind}:{lane}:{a}->{b}", f"ref.plan.{kind}:{lane}:{b}->{a}", f"ref.plan.speed:{a}",
                 f"ref.plan.speed:{b}"}
     return set()
 

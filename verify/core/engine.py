@@ -65,7 +65,8 @@ def timed(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, vehicles: di
     trajectory cover [0, ∞), so every pair refuted refutes the whole interval."""
     t = z3.Real("t")
     lo, hi = chk.interval
-    base = [t >= lo, t >= 0, z3.Not(chk.holds(sar, t))] + ([t < hi] if hi is not None else [])
+    base = [t >= lo, t >= 0, z3.Not(chk.holds(sar, t))] + (
+        [] if hi is None else [t <= hi] if chk.closed else [t < hi])
     a, b = chk.pair
     lane = chk.detail.split(":")[0]
     ids = order.get(lane, ())
@@ -79,7 +80,8 @@ def timed(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, vehicles: di
                 # reference checked this pair itself: its closed form is the cheap proof
                 pl, pf = (pa, pb) if ordered == (a, b) else (pb, pa)
                 r, m = closed_form(solver, pr, facts, sl, plan, lane, ordered, pl, pf,
-                                   base[:2] + base[3:] + bounds, t, hint, sar, P)
+                                   base[:2] + base[3:] + bounds, t, hint, sar, P,
+                                   room=chk.traffic == "braking")
                 if r == "unsat":
                     continue
             r, m = tiered(solver, pr, facts, sl, base + bounds, hint, sar.axioms, defined(pr))
@@ -157,12 +159,13 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
             if only is not None and chk.obligation not in only:
                 continue
             t0 = time.perf_counter()
-            hint = hints(chk.obligation, chk.detail)
+            hint = hints(chk.obligation, chk.detail, chk.traffic)
             if chk.interval is None:
                 r, m = tiered(solver, pr, facts, sl, [z3.Not(chk.holds(sar, None))], hint, sar.axioms,
                               defined(pr))
             else:
                 r, m = timed(solver, pr, facts, sl, vehicles, plan.order, chk, sar, hint, P, plan)
-            names_t = names + (["t"] if chk.obligation == "gap.continuous" else [])
+            names_t = names + (["t"] if chk.interval is not None else [])
             yield finish(controller, shape, dom, P, plan.path, chk.obligation, chk.detail, r, m,
-                         candidates(m, names_t) if m is not None else (), time.perf_counter() - t0)
+                         candidates(m, names_t) if m is not None else (), time.perf_counter() - t0,
+                         chk.traffic)

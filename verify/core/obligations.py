@@ -10,6 +10,19 @@ trajectory's pieces).  The same predicate is
 ``gap.continuous`` is a ``Check`` with a free time: z3 gets a fresh t in the
 interval (∃t refuted, quantifier-free); the exact re-check evaluates it at the
 closed-form worst instant of the interval.
+
+Each ``gap.*`` obligation is stated in both traffic models of SPEC §7 (``Check.traffic``):
+
+* ``constant`` — the gap itself is ≥ S_safe, traffic outside the plan at its speed;
+* ``braking`` — the follower of the pair has Room_ρ (``strategies.shield.room_ok``: gap ≥
+  S_safe + [D_ρ(v_f, v_l; A_f)]₊) along the predicted motion, at the merge instant and the
+  lane-change instant for ``gap.merge`` / ``gap.lane_change``, at every t for
+  ``gap.continuous``.  Room_ρ keeps the runtime shield silent (it implies Safe_ρ for every
+  command up to A_f), and from Safe_ρ the ``shield`` proof keeps ≥ S_safe whatever the
+  leader does within its bounds.  A planned follower is shielded; an unplanned follower
+  behind a planned vehicle is given the room a responsible driver (SPEC §7: one that
+  brakes at its decel when its own Safe_ρ fails) needs — no plan can stop a follower
+  that accelerates into it.
 """
 
 from __future__ import annotations
@@ -21,6 +34,7 @@ from strategies.arith import Arith, Bool, Num
 from strategies.kinematics import Trajectory
 from strategies.params import Params
 from strategies.plan import Plan, VehiclePlan
+from strategies.shield import room_ok
 from strategies.state import Neighbourhood
 
 OBLIGATIONS = ("gap.merge", "gap.lane_change", "gap.continuous", "actuation", "speed", "lane.end",
@@ -42,6 +56,8 @@ class Check:
     holds: Callable[[Arith, Num | None], Bool]
     interval: tuple[Num, Num | None] | None = None
     pair: tuple[str, str] | None = None  # (leader, follower) of a gap check
+    traffic: str = "constant"  # the SPEC §7 model the instance is stated in
+    closed: bool = False  # the interval includes hi (an instant: lo = hi)
 
 
 def _at(ar: Arith, traj: Trajectory, t: Num, speed: bool) -> Num:
@@ -86,6 +102,19 @@ def apart(ar: Arith, P: Params, a: VehiclePlan, b: VehiclePlan, t: Num) -> Bool:
     the obligation does not take the controller's word for the order in a lane."""
     S = ar.num(P.S_safe)
     return ar.or_(ar.le(S, gap(ar, P, a, b, t)), ar.le(S, gap(ar, P, b, a, t)))
+
+
+def room(ar: Arith, P: Params, lead: VehiclePlan, follow: VehiclePlan, t: Num) -> Bool:
+    """Room_ρ(A_f) of ``follow`` behind ``lead`` at t (``strategies.shield.room_ok``): the
+    shield would let it hold any command up to its maximum acceleration for the next
+    step, and from there keeps S_safe whatever the leader does within its bounds."""
+    return room_ok(ar, P, follow.vtype, lead.vtype, gap(ar, P, lead, follow, t), speed_at(ar, follow.traj, t),
+                   speed_at(ar, lead.traj, t))
+
+
+def roomy(ar: Arith, P: Params, a: VehiclePlan, b: VehiclePlan, t: Num) -> Bool:
+    """``room`` in one lane at t, whichever of a and b is behind (as ``apart``)."""
+    return ar.or_(room(ar, P, a, b, t), room(ar, P, b, a, t))
 
 
 def everyone(ar: Arith, plan: Plan, nb: Neighbourhood) -> tuple[list[VehiclePlan], set[str]]:
@@ -142,6 +171,12 @@ def checks(ar: Arith, P: Params, plan: Plan, nb: Neighbourhood, post_merge: Num)
                              lambda a, _t, occ=occ, m=mover, o=other, tc=tc:
                              a.or_(a.not_(in_lane(a, occ, tc)), apart(a, P, m, o, tc)),
                              pair=(mover.id, other.id)))
+            # braking: the entering pair has Room_ρ at the instant of entry (an instant
+            # check, so that the closed form of the plan check can discharge it).
+            out.append(Check(what, f"{lane}:{mover.id}~{other.id}",
+                             lambda a, t, occ=occ, m=mover, o=other:
+                             a.or_(a.not_(in_lane(a, occ, t)), roomy(a, P, m, o, t)),
+                             interval=(tc, tc), pair=(mover.id, other.id), traffic="braking", closed=True))
     H = (t_m + post_merge) if t_m is not None else post_merge
     for i, va in enumerate(vehicles):
         for vb in vehicles[i + 1:]:
@@ -159,6 +194,9 @@ def checks(ar: Arith, P: Params, plan: Plan, nb: Neighbourhood, post_merge: Num)
                 out.append(Check("gap.continuous", f"{lane}:{va.id}~{vb.id}",
                                  lambda a, t, va=va, vb=vb: apart(a, P, va, vb, t),
                                  interval=(lo, hi), pair=(va.id, vb.id)))
+                out.append(Check("gap.continuous", f"{lane}:{va.id}~{vb.id}",
+                                 lambda a, t, va=va, vb=vb: roomy(a, P, va, vb, t),
+                                 interval=(lo, hi), pair=(va.id, vb.id), traffic="braking"))
     return out
 
 

@@ -12,18 +12,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
-from strategies.arith import ExactArith, Undecided, Undefined
+from strategies.arith import ExactArith, Num, Undecided, Undefined
 from strategies.cases import Ctx, Infeasible, plan_for
 from strategies.controllers import decide_or_fallback, plan
-from strategies.kinematics import min_gap
+from strategies.kinematics import min_gap, windows
 from strategies.params import Params
-from strategies.plan import Plan
+from strategies.plan import Plan, VehiclePlan
 from strategies.safety import conditions
+from strategies.shield import room_coeffs, room_distance
 from strategies.state import MergeState, Neighbourhood, candidates
 
 from .domain import Domain, Shape
 from .domain import neighbourhood as domain_neighbourhood
-from .obligations import Check, checks, everyone, gap, physical
+from .obligations import Check, checks, everyone, gap, physical, speed_at
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,7 @@ def neighbourhood(shape: Shape, values: dict[str, Fraction], ar: ExactArith) -> 
 
 
 def violation(controller: str, shape: Shape, values: dict[str, Fraction], dom: Domain, P: Params,
-              path: tuple[str, ...], obligation: str, detail: str) -> Verdict:
+              path: tuple[str, ...], obligation: str, detail: str, traffic: str = "constant") -> Verdict:
     ar = ExactArith()
     try:
         nb = neighbourhood(shape, values, ar)
@@ -63,7 +64,7 @@ def violation(controller: str, shape: Shape, values: dict[str, Fraction], dom: D
         timed = obligation in ("gap.continuous", "gap.merge", "gap.lane_change")
         phys = physical(ar, P, plan) if timed else plan
         for chk in checks(ar, P, phys, nb, ar.num(dom.post_merge)):
-            if chk.obligation != obligation or chk.detail != detail:
+            if chk.obligation != obligation or chk.detail != detail or chk.traffic != traffic:
                 continue
             if chk.interval is None:
                 return Verdict(not chk.holds(ar, None), None, "evaluated exactly")
@@ -76,23 +77,59 @@ def violation(controller: str, shape: Shape, values: dict[str, Fraction], dom: D
 def _timed(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, chk: Check, t_hint: Fraction | None
            ) -> Verdict:
     """Look for a violating instant exactly: the solver's own t, and for either order of
-    the pair the closed-form worst instant of its gap on the interval."""
+    the pair the closed-form worst instants on the interval — of the gap (constant model)
+    or of the two quadratics of Room_ρ on every piece pair (braking model)."""
     lo, hi = chk.interval  # type: ignore[misc]
-    if not ar.lt(lo, hi):
+
+    def inside(t: Fraction) -> bool:
+        return ar.le(lo, t) and (hi is None or (ar.le(t, hi) if chk.closed else ar.lt(t, hi)))
+
+    if hi is not None and not (ar.le(lo, hi) if chk.closed else ar.lt(lo, hi)):
         return Verdict(False, note="the pair never shares the lane")
     vs = {v.id: v for v in everyone(ar, phys, nb)[0]}
     a, b = (vs[i] for i in chk.pair)  # type: ignore[union-attr]
-    ts = [lo]
-    if t_hint is not None and ar.le(lo, ar.num(t_hint)) and ar.lt(ar.num(t_hint), hi):
-        ts.append(ar.num(t_hint))
+    ts = [lo] + ([ar.num(t_hint)] if t_hint is not None else [])
     for lead, follow in ((a, b), (b, a)):
         L = ar.num(P.types[lead.vtype].length)
-        ts.append(min_gap(ar, lead.traj, follow.traj, L, lo, hi)[1])
-    for t in ts:
-        if not chk.holds(ar, t):
-            worst = max(float(gap(ar, P, a, b, t)), float(gap(ar, P, b, a, t)))
-            return Verdict(True, float(P.S_safe) - worst, f"gap {worst:.4f} m at t = {float(t):.3f} s")
+        if chk.traffic == "braking":
+            ts += room_instants(ar, P, lead, follow, L, lo, hi)
+        elif hi is not None:
+            ts.append(min_gap(ar, lead.traj, follow.traj, L, lo, hi)[1])
+    for t in (t for t in ts if inside(t)):
+        if chk.holds(ar, t):
+            continue
+        if chk.traffic == "braking":
+            short = min(shortfall(ar, P, a, b, t), shortfall(ar, P, b, a, t))
+            return Verdict(True, short, f"Room_rho short by {short:.4f} m at t = {float(t):.3f} s")
+        worst = max(float(gap(ar, P, a, b, t)), float(gap(ar, P, b, a, t)))
+        return Verdict(True, float(P.S_safe) - worst, f"gap {worst:.4f} m at t = {float(t):.3f} s")
     return Verdict(False, note="no violating instant found exactly")
+
+
+def room_instants(ar: ExactArith, P: Params, lead: VehiclePlan, follow: VehiclePlan, L: Num, lo: Num,
+                  hi: Num | None) -> list[Num]:
+    """Where Room_ρ of ``follow`` is smallest on [lo, hi]: every piece pair's window ends and
+    the vertices of its two quadratics (``shield.room_coeffs``) inside the window."""
+    out: list[Num] = []
+    zero = ar.num(0)
+    for pl, pf, c0, c1, empty in windows(ar, lead.traj, follow.traj, lo, hi):
+        if empty:
+            continue
+        out += [c0] + ([c1] if c1 is not None else [])
+        for _c0, q1, q2 in room_coeffs(ar, P, pl, pf, L, c0, follow.vtype, lead.vtype):
+            if ar.lt(zero, q2):
+                tv = c0 + ar.div(-q1, 2 * q2, "vertex")
+                if ar.le(c0, tv) and (c1 is None or ar.le(tv, c1)):
+                    out.append(tv)
+    return out
+
+
+def shortfall(ar: ExactArith, P: Params, lead: VehiclePlan, follow: VehiclePlan, t: Num) -> float:
+    """S_safe + [D_ρ]₊ − gap for ``follow`` behind ``lead`` at t (> 0: Room_ρ fails)."""
+    g = gap(ar, P, lead, follow, t)
+    v_f, v_l = speed_at(ar, follow.traj, t), speed_at(ar, lead.traj, t)
+    d = room_distance(ar, P, follow.vtype, lead.vtype, v_f, v_l)
+    return float(P.S_safe) + max(float(d), 0.0) - float(g)
 
 
 def takes_path(controller: str, shape: Shape, values: dict[str, Fraction], P: Params,

@@ -34,6 +34,7 @@ from strategies.params import Params
 from strategies.plan import Plan
 from strategies.safety import check_spacing
 from strategies.safety import occupancy as safety_occupancy
+from strategies.shield import room_ge
 
 from . import recheck
 from .domain import Domain, Shape
@@ -54,6 +55,7 @@ class Finding:
     values: dict[str, Fraction] | None = None  # the state of a counterexample / witness
     margin: float | None = None
     note: str = ""
+    traffic: str = "constant"  # SPEC §7 model of the instance
 
 
 class Checker(Protocol):
@@ -150,7 +152,7 @@ def premise(sar: SymArith, P: Params) -> bool:
 
 def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan: Plan, lane: str,
                 ordered: tuple[str, str], pl: Piece, pf: Piece, where: list[z3.BoolRef], t: z3.ArithRef,
-                hint: set[str], sar: SymArith, P: Params) -> tuple[str, None]:
+                hint: set[str], sar: SymArith, P: Params, room: bool = False) -> tuple[str, None]:
     """When ∃t is too hard: the same fact in closed form (SPEC §3 allows either).
 
     On one piece pair the gap from the planned follower to its planned leader is one
@@ -161,6 +163,9 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
     lies in that interval.
     Both unsat and the spacing ≥ S_safe: proved.  Never a counterexample — a
     closed-form model is no t at which the obligation fails — so anything else is unknown.
+    ``room`` (the braking model): the same with ``room_ge``, the closed form of the
+    follower's Room_ρ that the plan check's ``room`` conditions use (the room lemma of
+    ``verify.core.pair`` carries it to every t).
     """
     if not premise(sar, P):
         return "unknown", None
@@ -170,7 +175,10 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
         return "unknown", None
     c0, c1 = common(sar, *common(sar, pl.t0, pl.t1, pf.t0, pf.t1), *common(sar, *oa, *ob))
     # At the check's own spacing, so that z3 meets the very atoms of the guard.
-    ok = gap_ge(sar, pl, pf, sar.num(P.types[plan.vehicle(lead).vtype].length), c0, c1, check_spacing(sar, P))
+    lv, fv = plan.vehicle(lead), plan.vehicle(follow)
+    L = sar.num(P.types[lv.vtype].length)
+    ok = (room_ge(sar, P, pl, pf, L, c0, c1, fv.vtype, lv.vtype, None, check_spacing(sar, P)) if room
+          else gap_ge(sar, pl, pf, L, c0, c1, check_spacing(sar, P)))
     empty = c1 < c0 if c1 is not None else z3.BoolVal(False)
     outside = z3.Or(t < c0, t > c1) if c1 is not None else t < c0
     g = sl.guards(hint)
@@ -194,25 +202,26 @@ def in_domain(shape: Shape, dom: Domain, P: Params, values: dict[str, Fraction])
 
 
 def finish(controller: str, shape: Shape, dom: Domain, P: Params, path: tuple[str, ...], obligation: str,
-           detail: str, r: str, m: z3.ModelRef | None, states: Iterable[dict[str, Fraction]], secs: float
-           ) -> Finding:
+           detail: str, r: str, m: z3.ModelRef | None, states: Iterable[dict[str, Fraction]], secs: float,
+           traffic: str = "constant") -> Finding:
     """The status of one obligation instance from the answer ``r`` of its refutation:
     "unsat" is ``proved``; a model is a ``counterexample`` only at one of its candidate
     ``states`` that lies in the domain and that ``recheck.violation`` confirms; the
     rest is ``unknown``."""
     if r == "unsat":
-        return Finding(obligation, path, shape, detail, "proved", secs)
+        return Finding(obligation, path, shape, detail, "proved", secs, traffic=traffic)
     if r != "sat" or m is None:
-        return Finding(obligation, path, shape, detail, "unknown", secs, note="solver gave up (timeout)")
+        return Finding(obligation, path, shape, detail, "unknown", secs, note="solver gave up (timeout)",
+                       traffic=traffic)
     first = None
     for values in states:
         if not in_domain(shape, dom, P, values):
             continue
-        verdict = recheck.violation(controller, shape, values, dom, P, path, obligation, detail)
+        verdict = recheck.violation(controller, shape, values, dom, P, path, obligation, detail, traffic)
         if verdict.confirmed:
             return Finding(obligation, path, shape, detail, "counterexample", secs, values, verdict.margin,
-                           verdict.note)
+                           verdict.note, traffic)
         first = first or verdict
     note = first.note if first else "no candidate state inside the domain"
     return Finding(obligation, path, shape, detail, "unknown", secs, None, None,
-                   f"model not confirmed by exact re-check: {note}")
+                   f"model not confirmed by exact re-check: {note}", traffic)
