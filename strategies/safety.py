@@ -74,7 +74,11 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
     if plan.merge_time is not None:
         vm, xm = plan.v_merge, plan.merge_x
         out.append(("speed.merge", ar.and_(ar.le(ar.num(P.v_min), vm), ar.le(vm, v_max))))
-        out.append(("lane.end", ar.and_(ar.le(zero, xm), ar.le(xm + vm * ar.num(P.step), ar.num(P.L_b)))))
+        # Ref-14: if the shield refuses R's entry at the last step (traffic outside the plan
+        # did not behave as predicted), R must still be able to stop before L_b.
+        b = P.types[plan.vehicle(plan.order["ramp"][0]).vtype].decel
+        stop = xm + vm * ar.num(P.step) + vm * vm * ar.num(1 / (2 * b))
+        out.append(("lane.end", ar.and_(ar.le(zero, xm), ar.le(stop, ar.num(P.L_b)))))
     # Between planned vehicles gaps are checked for every t >= 0 under the plan's final
     # speeds, not only until the hand-over (t_merge + plan_hold): so no planned follower is
     # closing in on its leader when its own driving takes over.  Final speeds the plan

@@ -23,6 +23,17 @@ Given t: ``pair.cover`` names a piece pair whose window holds t and is not empty
 ``gaps_hold``'s conjunct for it yields ``gap_ge``; ``pair.piece`` gives the pieces' gap
 ≥ s ≥ S_safe at t; ``pair.select`` makes those the trajectories' positions.
 ``pair.premise`` checks s = check_spacing ≥ S_safe.
+
+The braking model's plan check (``strategies.shield.rooms_hold``, over the same windows)
+has the same lemma with Room_ρ in place of the gap, for each type pair (f behind l):
+
+    rooms_hold(lead, follow, L_l, lo, hi, f, l, s) ∧ s ≥ S_safe ∧ lo ≤ t ≤ hi
+        ⇒ Room_ρ(g(t), v_f(t), v_l(t); A_f)   (``strategies.shield.room_ok`` at S_safe),
+
+from ``room.piece`` (``room_ge`` on one window ⇒ Room_ρ at each of its instants, the
+pieces' own motion), ``pair.select`` and ``room.select`` (``speed_at`` is piece k's speed
+in piece k) and ``pair.cover``.  Room_ρ ⇒ Safe_ρ for every command up to A_f is the
+``room`` part of the ``shield`` proof.
 """
 
 from __future__ import annotations
@@ -35,8 +46,10 @@ import z3
 from strategies.kinematics import Piece, Trajectory, gap_ge, windows
 from strategies.params import DEFAULT, Params
 from strategies.safety import check_spacing
+from strategies.shield import room_coeffs, room_distance, room_ge, room_ok
 
-from .obligations import position_at
+from .obligations import position_at, speed_at
+from .shield import Claim, Lemma, discharge, quad_fact
 from .symbolic import SymArith
 
 SEGMENTS = (1, 2, 3)  # constant; accel_for and fallback; ramp_profile (strategies.cases.Ctx)
@@ -83,16 +96,60 @@ def piece_lemma(bounded: bool) -> dict:
     return _entry("pair.piece", f"one window, {'[c0, c1]' if bounded else '[c0, inf)'}", q, t0)
 
 
+def room_piece_lemma(f_type: str, l_type: str, bounded: bool, P: Params = DEFAULT) -> dict:
+    """``room_ge`` on one window at spacing s ≥ S_safe ∧ t in it ⇒ Room_ρ(A_f) at t, at
+    S_safe.  Asked whole it stalls nlsat, so in the shield proof's style
+    (``verify.core.shield``): the closed form for variables (``quad_fact``), its two
+    syntactic instances, the identity of the quadratics with g(t) − s and
+    g(t) − s − D_ρ(v_f(t), v_l(t)), and a linear composition over those terms as variables."""
+    t0 = time.perf_counter()
+    sar = SymArith([])
+    pl = Piece(z3.Real("l.t0"), None, z3.Real("l.x"), z3.Real("l.v"), z3.Real("l.a"))
+    pf = Piece(z3.Real("f.t0"), None, z3.Real("f.x"), z3.Real("f.v"), z3.Real("f.a"))
+    sp, lo, hi, t = (z3.Real(n) for n in ("s", "lo", "hi", "t"))
+    G, VF, VL = z3.Reals("g_t v_f_t v_l_t")
+    L, S = sar.num(P.types[l_type].length), sar.num(P.S_safe)
+    d = hi - lo if bounded else None
+    tau = t - lo
+    defs = (G == pl.position(sar, t) - L - pf.position(sar, t), VF == pf.speed(sar, t),
+            VL == pl.speed(sar, t))
+    gq, hq = room_coeffs(sar, P, pl, pf, L, lo, f_type, l_type, None, sp)
+    room_d = room_distance(sar, P, f_type, l_type, VF, VL)
+    c0, c1, c2, dd, tt = z3.Reals("c0 c1 c2 dd tt")
+    generic = Lemma("closed form", (), quad_fact(sar, (c0, c1, c2), dd if bounded else None, tt))
+    rest = ((tt, tau),) + (((dd, d),) if bounded else ())
+    insts = tuple(Lemma(f"closed form at t ({w})", (), quad_fact(sar, q, d, tau), (),
+                        (generic, tuple(zip((c0, c1, c2), q, strict=True)) + rest)) for w, q in (("gap", gq),
+                                                                                               ("room", hq)))
+    ident = Lemma("quadratics at t", defs, z3.And(gq[0] + gq[1] * tau + gq[2] * tau * tau == G - sp,
+                                                  hq[0] + hq[1] * tau + hq[2] * tau * tau == G - sp - room_d))
+    hyps = (room_ge(sar, P, pl, pf, L, lo, hi if bounded else None, f_type, l_type, None, sp), S <= sp,
+            lo <= t) + ((t <= hi,) if bounded else ())
+    goal = (z3.Not(room_ok(sar, P, f_type, l_type, G, VF, VL)),)
+    coeffs, (T, D, RD) = z3.Reals("G0 G1 G2 H0 H1 H2"), z3.Reals("T D RD")
+    abstract = (tuple(zip((*gq, *hq), coeffs, strict=True)) + ((tau, T), (room_d, RD))
+                + (((d, D),) if bounded else ()))
+    claim = Claim("room.piece", defs, hyps, goal, (*insts, ident), ("t",), abstract,
+                  (T == tau,) + ((D == d,) if bounded else ()))
+    r, _, note = discharge(claim, RLIMIT, 0, {})
+    status = "proved" if r == "unsat" else "counterexample" if r == "sat" else "unknown"
+    return {"id": "room.piece", "detail": f"{f_type} behind {l_type}, one window, "
+            f"{'[c0, c1]' if bounded else '[c0, inf)'}", "status": status,
+            "seconds": round(time.perf_counter() - t0, 3), **({"note": note} if note else {})}
+
+
 def select_lemma(n: int) -> list[dict]:
+    """Where t lies in piece k, ``position_at`` and ``speed_at`` read piece k."""
     out = []
     sar = SymArith([])
     traj, ordered = trajectory("v", n)
     t = z3.Real("t")
     for k, p in enumerate(traj.pieces(sar)):
-        t0 = time.perf_counter()
-        q = _solver()
-        q.add(*ordered, in_piece(p, t), position_at(sar, traj, t) != p.position(sar, t))
-        out.append(_entry("pair.select", f"{n} segments, piece {k}", q, t0))
+        for name, read, own in (("pair.select", position_at, p.position), ("room.select", speed_at, p.speed)):
+            t0 = time.perf_counter()
+            q = _solver()
+            q.add(*ordered, in_piece(p, t), read(sar, traj, t) != own(sar, t))
+            out.append(_entry(name, f"{n} segments, piece {k}", q, t0))
     return out
 
 
@@ -128,6 +185,7 @@ def premise(P: Params = DEFAULT) -> dict:
 def prove_all(P: Params = DEFAULT) -> list[dict]:
     """Every part of the lemma the controller's trajectory shapes need, and its premise."""
     out = [premise(P), piece_lemma(True), piece_lemma(False)]
+    out += [room_piece_lemma(f, lt, b, P) for f in P.types for lt in P.types for b in (True, False)]
     for n in SEGMENTS:
         out += select_lemma(n)
     out += [cover_lemma(nl, nf, b) for nl in SEGMENTS for nf in SEGMENTS for b in (True, False)]
