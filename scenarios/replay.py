@@ -6,7 +6,7 @@ that span the ramp / acceleration / mainline edges are measured like any other.
 
 The work is split by job: ``replay_sumo`` (SUMO options, routes, the libsumo session),
 ``replay_tracks`` (planned motions as SUMO executes them), ``replay_metrics`` (what each
-step measures), ``replay_monitor`` (reference's runtime monitor, Ref-12), ``replay_run``
+step measures), ``replay_shield`` (reference's runtime shield, Ref-12), ``replay_run``
 (the step loop) and ``replay_result`` (the verdict and the result object).  This module
 is the public face: ``Replayer``, ``replay_scenario``, ``replay_files``.
 """
@@ -43,7 +43,7 @@ class Replayer(Session):
     ) -> dict[str, Any]:
         """Replay ``scn`` under ``controller``; ``plan_override`` (tests) replaces the
         controller's first decision (no re-plans follow it), followed blind unless
-        ``guard`` puts it under reference's runtime monitor; ``observe`` (tests) is
+        ``guard`` puts it under reference's runtime shield; ``observe`` (tests) is
         called with (t, subscription results) after every step."""
         return run_scenario(self, scn, controller, plan_override, observe, guard)
 

@@ -49,15 +49,12 @@ class Metrics:
     divergence: float = 0.0
     lane_failures: set[str] = field(default_factory=set)
     merge: tuple[float, float] | None = None
-    lane_of: dict[str, int] = field(default_factory=dict)  # logical lane index at the last step
-    moved: list[str] = field(default_factory=list)  # vehicles outside the plan that changed lanes in it
 
     def measure(self, k: int, t: float, res: Results, tracks: dict[str, Track]) -> None:
         """Take step ``k`` (time ``t``) of the results ``res`` under the plan ``tracks``."""
         # One pass, locals and literal keys: this loop is most of the replay's
         # per-step cost over bare SUMO stepping.
-        lane_map, brake_dv, prev_v, lane_of = self.lane_map, self.brake_dv, self.prev_v, self.lane_of
-        moved = self.moved = []
+        lane_map, brake_dv, prev_v = self.lane_map, self.brake_dv, self.prev_v
         LANE_, POS_, SPEED_ = LANE, POS, SPEED  # noqa: N806
         rows: Rows = ([], [], [])
         div = self.divergence
@@ -71,9 +68,6 @@ class Metrics:
                 self._brake(vid, t, (pv - v) / self.dt)
             prev_v[vid] = v
             tr = tracks.get(vid)
-            if lane_of.get(vid, li) != li and tr is None:
-                moved.append(vid)
-            lane_of[vid] = li
             if tr is not None:
                 d = x - tr.px[k - tr.k0]
                 if d > div or -d > div:

@@ -30,7 +30,7 @@ def result(
 ) -> dict[str, Any]:
     """The ``mergeproof.replay/1`` object of a finished run (``m.finish()`` called):
     ``decisions`` every decision the controller took, ``shield`` every intervention of
-    the runtime monitor, each in order (SPEC §5)."""
+    the runtime shield (``replay_shield.REASONS``), each in order (SPEC §5)."""
     import libsumo
 
     if m.min_gap is None:

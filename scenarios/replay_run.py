@@ -3,6 +3,9 @@
 Planned vehicles follow their plan exactly (speed mode 32, lane-change mode 0,
 ``setSpeed`` to the planned speed at the end of each step: with the ballistic update
 that reproduces piecewise-constant acceleration); every other vehicle is IDM + LC2013.
+Under ``reference`` the runtime shield (``replay_shield``) sees every step first: it
+may brake a vehicle, hand the plan back, refuse a lane change, or hold a vehicle
+released by a plan until the hand-back condition holds.
 """
 
 from __future__ import annotations
@@ -13,9 +16,9 @@ from typing import Any
 
 from scenarios.network import Geometry, build_network, geometry
 from scenarios.replay_metrics import Metrics, rounded
-from scenarios.replay_monitor import Intervention, Monitor
 from scenarios.replay_result import result
 from scenarios.replay_script import Scripts
+from scenarios.replay_shield import Shield
 from scenarios.replay_sumo import (
     LANE,
     LC_MODE_DEFAULT,
@@ -31,7 +34,7 @@ from scenarios.replay_sumo import (
     routes_xml,
     sumo_options,
 )
-from scenarios.replay_tracks import EPS_T, NEVER, Track, complete_lane_change, next_gate, tracks
+from scenarios.replay_tracks import EPS_T, Track, complete_lane_change, tracks
 from scenarios.scenario import Scenario
 from strategies.arith import FLOAT
 from strategies.domain import in_domain
@@ -116,22 +119,21 @@ class _Run:
             target=scn.target,
         )
         self.scripts = Scripts(scn, geo, self.m.lane_map, self.dt, self.v_max)
-        # Ref-12: reference's runtime monitor (paper follows its plans blind, as printed).
-        self.monitor: Monitor | None = None
+        # Ref-12: reference runs under the proved shield (paper follows its plans blind,
+        # as printed; so does a test's override unless ``guard``).
+        self.shield: Shield | None = None
         if controller == "reference" and (plan_override is None or guard):
-            decel = {v.id: float(P.types[v.type].decel) for v in scn.vehicles}
-            self.monitor = Monitor(P, lengths, decel, self.dt)
+            self.shield = Shield(P, self.vtypes, lengths, self.dt)
         self.k_end = round(scn.horizon / self.dt)
         self.res: Results = {}
         self.path: list[str] = []
         self.named: list[tuple[str, ...]] = []  # what ``path`` names, once per run of equal ones
         self.taken: list[dict[str, Any]] = []  # SPEC §5 ``decisions``: every decision, in order
-        self.shield: list[dict[str, Any]] = []  # SPEC §5 ``shield``: every intervention, in order
         self.tracks: dict[str, Track] = {}
         self.replan_at: float | None = None
         self.pending: list[Track] = []  # lane changes requested, not yet confirmed
         self.k_release = self.k_end + 1  # the step at which the plan hands its vehicles back
-        self.gate_at = NEVER  # the first step at which a planned lane change is still to be gated
+        self.keep_lane = False  # R is to be asked again: SUMO must not merge it on its own
 
     def state_now(self) -> list[Vehicle]:
         """Every vehicle at the last step, in SPEC coordinates."""
@@ -146,12 +148,21 @@ class _Run:
         return merge_state(self.scn.target, self.state_now(), self.P, self.scripts.ids)
 
     def release(self, ids: set[str]) -> None:
-        """Hand ``ids`` back to SUMO's own driving."""
-        for vid in ids:
-            if vid in self.res:
-                self.veh_api.setSpeed(vid, -1)
-                self.veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
-                self.veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
+        """``ids`` leave the plan: under the shield they are let go only where the
+        hand-back condition holds (``Shield.before_step``), else at once."""
+        if self.shield is not None:
+            self.shield.hand_back(sorted(ids))
+        else:
+            for vid in sorted(ids):
+                self.to_sumo(vid)
+
+    def to_sumo(self, vid: str) -> None:
+        """Hand ``vid`` to SUMO's own driving (R keeps its lane while it is to be asked again)."""
+        if vid in self.res:
+            self.veh_api.setSpeed(vid, -1)
+            self.veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
+            keep = vid == self.scn.target and self.keep_lane
+            self.veh_api.setLaneChangeMode(vid, LC_MODE_PLAN if keep else LC_MODE_DEFAULT)
 
     def adopt(self, plan: Plan, k: int) -> None:
         """Put ``plan``, decided at step ``k``, in force."""
@@ -164,22 +175,26 @@ class _Run:
         new = tracks(plan, t, self.v_max, (k, self.k_end, self.dt))
         for vid in self.scripts.ids & new.keys():
             del new[vid]  # the script wins: a plan that includes a scripted vehicle (paper) cannot move it
+        fallback = (not plan.feasible) or plan.path == ("fallback",)
+        self.keep_lane = fallback
         self.release(self.tracks.keys() - new.keys())
         for vid in new.keys() - self.tracks.keys():
             veh_api.setSpeedMode(vid, SPEED_MODE_PLAN)
             veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
+        if self.shield is not None:
+            self.shield.planned(list(new))
         self.tracks = new
-        self.gate_at = next_gate(new)
         self.pending = []
         # The plan holds its vehicles until t_merge + plan_hold (what the proofs cover).
         self.k_release = self.k_end + 1
         if plan.merge_time is not None and new:
             hold = float(plan.merge_time) + float(self.P.plan_hold)
             self.k_release = k + math.ceil(hold / self.dt - 1e-9)
-        fallback = (not plan.feasible) or plan.path == ("fallback",)
-        if target not in self.tracks and target in self.res:
+        held = self.shield is not None and target in self.shield.held
+        if target not in self.tracks and target in self.res and not held:
             # R must not merge while the decision is infeasible, even when the plan
-            # gives it no trajectory: SUMO drives it, but keeps it on its lane.
+            # gives it no trajectory: SUMO drives it, but keeps it on its lane (a held R
+            # keeps its lane anyway until the shield lets it go, ``to_sumo``).
             veh_api.setLaneChangeMode(target, LC_MODE_PLAN if fallback else LC_MODE_DEFAULT)
         self.replan_at = t + REPLAN_PERIOD if fallback and self.plan_override is None else None
 
@@ -195,25 +210,35 @@ class _Run:
                            "in_domain": in_domain(state, self.P)})
         return plan
 
-    def abort(self, k: int, t: float, why: Intervention) -> None:
-        """The plan's assumption failed (Ref-12, ``why``, seen in the state at ``t``): its
-        vehicles go back to their own driving before anything else of it is carried out;
-        R does not merge on it and is asked again (counted as a fallback)."""
-        self.shield.append({"t": rounded(t), "vehicle": why.vehicle, "reason": why.reason})
-        self.release(set(self.tracks))
-        self.tracks, self.pending, self.k_release, self.gate_at = {}, [], self.k_end + 1, NEVER
+    def abort(self, k: int) -> None:
+        """The shield handed the plan back in the state of step k − 1: nothing else of it
+        is carried out, its vehicles leave it under the shield's hand-back condition; R
+        does not merge on it and is asked again (counted as a fallback)."""
+        self.tracks, self.pending, self.k_release = {}, [], self.k_end + 1
         self.named.append(("fallback",))
         self.path.append("fallback")
         r = self.res.get(self.scn.target)
         if r is not None and self.m.lane_map[r[LANE]][0] == 0:
+            self.keep_lane = True
             self.veh_api.setLaneChangeMode(self.scn.target, LC_MODE_PLAN)
-            self.replan_at = k * self.dt + REPLAN_PERIOD
+            self.replan_at = (k - 1) * self.dt + REPLAN_PERIOD
+
+    def shield_step(self, k: int) -> None:
+        """The shield's orders for the move to step k, carried out before the plan's."""
+        assert self.shield is not None
+        orders = self.shield.before_step(k, self.res, self.m.rows, self.tracks)
+        if orders.handback:
+            self.abort(k)
+        for vid in orders.release:
+            self.to_sumo(vid)
+        for vid, v in orders.brake.items():
+            self.veh_api.setSpeed(vid, v)
 
     def go(self) -> dict[str, Any]:
         """Run to the horizon; the ``mergeproof.replay/1`` result."""
         import libsumo
 
-        scn, m, geo, veh_api, dt, monitor = self.scn, self.m, self.geo, self.veh_api, self.dt, self.monitor
+        scn, m, geo, veh_api, dt, shield = self.scn, self.m, self.geo, self.veh_api, self.dt, self.shield
         # The first step inserts every vehicle (depart 0) without moving it: that
         # state is scenario time 0.
         libsumo.simulationStep()
@@ -236,10 +261,8 @@ class _Run:
             if k == self.k_release:
                 self.release(set(self.tracks))
                 self.tracks = {}
-            if monitor is not None and self.tracks and k >= self.gate_at:
-                why = monitor.gate(k, self.tracks, m, res)
-                if why is not None:
-                    self.abort(k, (k - 1) * dt, why)  # read in the state of the step before
+            if shield is not None and (self.tracks or shield.held):
+                self.shield_step(k)
             for tr in self.tracks.values():
                 # A commanded speed persists in SUMO, so an unchanged one (constant
                 # pieces) is not sent again.
@@ -255,7 +278,6 @@ class _Run:
                     veh_api.changeLane(tr.id, int(lane_id.rpartition("_")[2]), 0.0)
                     tr.requested = True
                     self.pending.append(tr)
-                    self.gate_at = next_gate(self.tracks)
             if scripts:
                 scripts.before_step(veh_api, k, res)
             step()
@@ -273,10 +295,6 @@ class _Run:
             measure(k, t, res, self.tracks)
             if observe is not None:
                 observe(t, res)
-            if monitor is not None and self.tracks:
-                why = monitor.watch(k, self.tracks, m, res)
-                if why is not None:
-                    self.abort(k, t, why)
             if self.replan_at is not None and t + EPS_T >= self.replan_at:
                 r = res.get(scn.target)
                 if r is None or m.lane_map[r[LANE]][0] != 0:
@@ -284,4 +302,4 @@ class _Run:
                 else:
                     self.adopt(self.decide_now(k), k)
         m.finish()
-        return result(scn, self.controller, self.path, m, self.taken, self.shield)
+        return result(scn, self.controller, self.path, m, self.taken, shield.log if shield else [])

@@ -85,11 +85,6 @@ def tracks(
     return out
 
 
-def next_gate(tracks: dict[str, Track]) -> int:
-    """The first step at which one of ``tracks`` still has a lane change to request."""
-    return min((tr.k_switch for tr in tracks.values() if not tr.requested), default=NEVER)
-
-
 def complete_lane_change(
     veh_api: Any, geo: Geometry, lane_map: dict[str, tuple[int, float]], tr: Track, r: dict[int, Any]
 ) -> None:

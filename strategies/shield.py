@@ -298,3 +298,15 @@ def step_state(ar: Arith, P: Params, x: Num, v: Num, a: Num, t: Num) -> tuple[Nu
     if ar.decide(ar.le(t_hit, t), "shield.hit"):
         return x + (v + v_hit) * t_hit * ar.num(HALF) + v_hit * (t - t_hit), v_hit
     return x + v * t + a * t * t * ar.num(HALF), v + a * t
+
+
+def release_ok(ar: Arith, P: Params, f_type: str, v_f: Num, ahead: Sequence[tuple[str, Num, Num]],
+               rule: Rule = SOUND) -> Bool:
+    """The hand-back condition (module docstring, "Hand-back and entry"): Inv against every
+    vehicle ahead of f in its lane, ``ahead`` as in ``command_lane`` (nobody ahead: true).
+
+    A vehicle leaving the shield (released by a plan, at a plan's end) is let go only at a
+    step boundary where this holds; part ``handback`` of the proof shows that from there the
+    monitor accepts −b_f, so a follower that keeps braking available stays in Inv whatever
+    its leaders do.  What the driver it is handed to then does is outside the proof."""
+    return ar.and_(*[inv(ar, P, f_type, lt, g, v_f, vl, rule) for lt, g, vl in ahead])

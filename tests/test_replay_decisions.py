@@ -38,7 +38,7 @@ def rp():
 def run_spied(rp: Replayer, scn: Scenario, controller: str, monkeypatch: pytest.MonkeyPatch,
               override: Any = None) -> tuple[dict[str, Any], list[MergeState]]:
     """The replay and every state the controller was handed (``override``: the first
-    decision, followed under the runtime monitor)."""
+    decision, followed under the runtime shield)."""
     import scenarios.replay_run as replay_run
 
     real, states = replay_run.decide, []
@@ -51,18 +51,19 @@ def run_spied(rp: Replayer, scn: Scenario, controller: str, monkeypatch: pytest.
     return rp.run(scn, controller, plan_override=override, guard=override is not None), states
 
 
-def test_monitor_intervention_on_a_scripted_braking_leader(
+def test_shield_intervention_on_a_scripted_braking_leader(
     rp: Replayer, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     scn = braking_leader()
     res, states = run_spied(rp, scn, "reference", monkeypatch)
-    # The runtime monitor hands the plan back once: p can no longer follow pm1.
-    assert res["shield"] == [{"t": 4.4, "vehicle": "p", "reason": "unsafe_leader"}]
+    # The shield's monitor fires once, in the state at 3.4 s: p's planned command no longer
+    # keeps Safe_ρ behind the braking pm1; p brakes at b_f, the plan is handed back.
+    assert res["shield"] == [{"t": 3.4, "vehicle": "p", "reason": "monitor"}]
     decisions = res["decisions"]
     first = {"t": 0.0, "vehicle": "R", "path": ["lc.direct", "gap.lead_accel"], "in_domain": True}
     assert decisions[0] == first
     # R is asked again one second after the hand-back, then every second while it falls back.
-    assert decisions[1]["t"] == pytest.approx(4.4 + 1.0) and decisions[1]["path"] == ["fallback"]
+    assert decisions[1]["t"] == pytest.approx(3.4 + 1.0) and decisions[1]["path"] == ["fallback"]
     assert [d["t"] for d in decisions] == sorted({d["t"] for d in decisions})
     assert all(d["vehicle"] == "R" for d in decisions)
     # The result's path ends in the last decision (identical consecutive ones named once).
@@ -98,14 +99,15 @@ def built(name: str, vehicles: list[dict[str, Any]]) -> Scenario:
                      "vehicles": vehicles}, f"<{name}>")
 
 
-def test_gate_intervention_names_the_changer(rp: Replayer, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The lane-change gate's scenario of test_replay_engine: pm1's planned change to the
-    inner lane (due at 14.7 s) is not made, read in the state one step before."""
+def test_entry_intervention_names_the_changer(rp: Replayer, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The lane-change scenario of test_replay_engine: pm1's planned change to the inner
+    lane (due at 14.7 s) fails the shield's entry condition, read in the state one step
+    before (pp1, overtaking on the inner lane, would be its new follower): not made."""
     scn = built("intruder", [veh("qp1", "inner", -699.0, 17.0), veh("pm1", "outer", -280.8975, 19.125),
                              veh("p", "outer", -287.3, 17.0), veh("pp1", "outer", -385.0, 25.5),
                              veh("R", "ramp", -143.0, 11.0, "CAT")])
-    # The whole-state check refuses this plan now; followed under the monitor all the same,
-    # the gate still stops pm1's change in front of the overtaking pp1.
+    # The whole-state check refuses this plan now; followed under the shield all the same,
+    # the entry check still stops pm1's change in front of the overtaking pp1.
     from scenarios.replay_run import merge_state
     from strategies.arith import FLOAT
     from strategies.controllers import decide
@@ -115,9 +117,10 @@ def test_gate_intervention_names_the_changer(rp: Replayer, monkeypatch: pytest.M
                    "reference")
     assert local is not None and local.path == ("lc.direct", "gap.no_leader")
     res, states = run_spied(rp, scn, "reference", monkeypatch, local)
-    assert res["shield"] == [{"t": 14.6, "vehicle": "pm1", "reason": "blocked_change"}]
+    assert res["shield"] == [{"t": 14.6, "vehicle": "pm1", "reason": "entry"}]
     assert res["decisions"][0]["path"] == ["lc.direct", "gap.no_leader"]
-    assert res["decisions"][1]["t"] == pytest.approx(15.7)  # re-asked REPLAN_PERIOD after step 14.7
+    # re-asked REPLAN_PERIOD after the state the hand-back was read in (14.6 s)
+    assert res["decisions"][1]["t"] == pytest.approx(15.6)
     # the override is the first decision; the controller made the others
     assert [d["in_domain"] for d in res["decisions"][1:]] == [in_domain(s, scn.world()) for s in states]
     assert all(s.fixed == frozenset() for s in states)
@@ -132,13 +135,13 @@ def test_override_counts_as_the_first_decision(rp: Replayer) -> None:
     res = rp.run(scn, "reference", plan_override=Plan("test", ("test",), True, (merge,)))
     (d,) = res["decisions"]
     assert d["t"] == 0.0 and d["path"] == ["test"] and d["vehicle"] == "R"
-    assert res["shield"] == []  # the monitor leaves an override alone
+    assert res["shield"] == []  # the shield leaves an override alone (no ``guard``)
 
 
-def test_monitor_survives_a_lane_change_planned_after_the_horizon(rp: Replayer) -> None:
+def test_shield_survives_a_lane_change_planned_after_the_horizon(rp: Replayer) -> None:
     """A state of benchmarks/braking_replays.py (seed 0, scenario 13): a planned lane change
-    falls after the horizon while a vehicle outside the plan changes lanes.  The monitor
-    indexed the plan's samples past their end; the replay now runs to its verdict."""
+    falls after the horizon while a vehicle outside the plan changes lanes.  Ref-12's old
+    monitor indexed the plan's samples past their end; the replay runs to its verdict."""
     doc = json.loads((Path(__file__).parent / "data" / "late-lane-change.json").read_text())
     res = rp.run(validate(doc, "<late-change>"), "reference")
     assert res["collisions"] == [] and res["verdict"] in ("safe", "no_merge")

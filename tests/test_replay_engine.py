@@ -209,7 +209,7 @@ def test_whole_state_check_refuses_a_plan_that_collides_blind(rp: Replayer) -> N
     """reference's neighbourhood plan holds p (its cooperating vehicle's p−1) at 27 m/s;
     the slower truck ahead of it is in no neighbourhood.  Followed blind p runs into it.
     The whole-state check (``safety.traffic_conditions``) refuses that plan, so ``plan()``
-    never adopts it (before the check, the runtime monitor handed it back)."""
+    never adopts it (before the check, Ref-12's runtime rule handed it back)."""
     scn = scenario("blind", [veh("q", "inner", -26.0, 17.0), veh("pm1", "outer", -7.0, 17.0, "CAT"),
                              veh("p", "outer", -27.0, 27.0), veh("pp1", "outer", -109.0, 24.0, "CAT"),
                              veh("R", "ramp", -22.0, 11.0, "CAT")], horizon=40.0, target="R")
@@ -223,12 +223,12 @@ def test_whole_state_check_refuses_a_plan_that_collides_blind(rp: Replayer) -> N
     assert monitored["collisions"] == [] and monitored["verdict"] in ("safe", "no_merge"), monitored
 
 
-def test_runtime_monitor_keeps_a_planned_lane_change_out_of_unplanned_traffic(rp: Replayer) -> None:
-    """Ref-12's lane-change gate (a vacuity witness of gap.both that collided before the
-    gate): reference plans lc.direct for pm1 (p's leader), pm1 to change to the inner
-    lane at 14.7 s.  pp1, in no plan, overtakes p on the inner lane at 4.5 s and is right
-    behind that spot at 14.7 s.  Followed blind, pm1 changes in front of pp1 and they
-    collide; with the monitor the change is not made, the plan is handed back."""
+def test_runtime_shield_keeps_a_planned_lane_change_out_of_unplanned_traffic(rp: Replayer) -> None:
+    """A vacuity witness of gap.both that collided before Ref-12's lane-change rule:
+    reference plans lc.direct for pm1 (p's leader), pm1 to change to the inner lane at
+    14.7 s.  pp1, in no plan, overtakes p on the inner lane at 4.5 s and is right behind
+    that spot at 14.7 s.  Followed blind, pm1 changes in front of pp1 and they collide
+    (test_replay_decisions: under the shield the entry check refuses the change)."""
     scn = scenario("intruder", [veh("qp1", "inner", -699.0, 17.0), veh("pm1", "outer", -280.8975, 19.125),
                                 veh("p", "outer", -287.3, 17.0), veh("pp1", "outer", -385.0, 25.5),
                                 veh("R", "ramp", -143.0, 11.0, "CAT")], horizon=40.0, target="R")
@@ -238,7 +238,7 @@ def test_runtime_monitor_keeps_a_planned_lane_change_out_of_unplanned_traffic(rp
     blind = rp.run(scn, "reference", plan_override=first)
     assert blind["verdict"] == "collision", blind["verdict"]
     # The whole-state check already refuses this plan (pp1 at its speed closes on p);
-    # the gate, which caught pp1's overtaking before, has nothing left to do here.
+    # the shield, whose entry check catches pp1's overtaking, has nothing left to do here.
     monitored = rp.run(scn, "reference")
     assert monitored["decisions"][0]["path"] != list(first.path), monitored["path"]
     assert monitored["collisions"] == [] and monitored["verdict"] in ("safe", "no_merge"), monitored
