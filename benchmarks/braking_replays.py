@@ -6,8 +6,9 @@ Seeded whole states of the domain (``verify.agreement.random_state``: up to 10 v
 per lane), in which one to three mainline vehicles outside R carry a SPEC §4 script:
 full braking at their Table 1 deceleration for 1.5–4 s from an instant in [0.5, 20] s.
 Each is replayed with ``reference``, ``none`` and ``paper``; the tally gives verdicts,
-collisions, gap violations of ``reference`` that ``none`` does not also have, and the
-decisions outside the domain.  Deterministic for a seed.
+collisions, gap violations of ``reference`` that ``none`` does not also have, the
+decisions outside the domain and the runtime shield's interventions by reason
+(``scenarios.replay_shield.REASONS``).  Deterministic for a seed.
 """
 
 from __future__ import annotations
@@ -70,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
           f"outside the domain {sum(1 for d in ds if not d['in_domain'])}; "
           f"merged {sum(1 for r in res['reference'] if r['merged'])} of {len(scns)}; "
           f"shield interventions {sum(len(r['shield']) for r in res['reference'])}")
+    reasons = Counter(e["reason"] for r in res["reference"] for e in r["shield"])
+    print(f"  shield interventions by reason: {dict(sorted(reasons.items()))}; "
+          f"runs with one {sum(1 for r in res['reference'] if r['shield'])}")
     print(f"  ({len(scns)} scenarios, seed {args.seed}, {time.perf_counter() - t0:.0f} s)")
     return 0
 

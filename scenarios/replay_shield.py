@@ -27,7 +27,7 @@ from scenarios.replay_sumo import SPEED, Results
 from scenarios.replay_tracks import Track
 from strategies.arith import FLOAT
 from strategies.params import Params
-from strategies.shield import command_lane, release_ok, safe_step
+from strategies.shield import command_lane, inv, release_ok, safe_step, step_state
 
 #: Why the shield intervened (SPEC §5 ``shield[].reason``):
 #: ``monitor`` — a planned vehicle's command fails Safe_ρ, every pair in Inv: it brakes
@@ -184,37 +184,52 @@ class Shield:
             out.brake[vid] = self._brake(vid, v)
 
     def _entry_ok(self, tr: Track, k: int, view: _View, tracks: dict[str, Track], due: list[Track]) -> bool:
-        """Whether ``tr``'s lane change, due in this step, may be made.  SUMO puts the
-        mover in the target lane at the step's end, so every pair it forms there first
-        exists at the next boundary, where each follower chooses its next command: that
-        pair must be in Inv then.  Read now, with every command of the step fixed, that
-        is Safe_ρ of the step's command (part a of the proof: Inv at every instant of the
-        step and at its end) — for the mover against every vehicle ahead in the target
-        lane, for every planned vehicle behind it there (its planned command), and for the
-        unplanned vehicle right behind it at that vehicle's A (the braking model's
-        responsible driver may do anything in [−b, A] before it reacts; Safe_ρ grows with
-        the command, so A covers them all).  Other movers due into the same lane count as
-        already there (their own checks see this one)."""
+        """Whether ``tr``'s lane change, due in this step, may be made.
+
+        SUMO makes a lane change after the step's move: the mover is in the target lane
+        from the boundary k on, so each pair it forms there first exists at k, where its
+        follower chooses its next command — the docstring's entry at a step boundary.
+        Read at k − 1, the state at k is predicted: a planned vehicle by its command for
+        the step (``step_state``, the physical motion); a vehicle ahead of the mover at the
+        corner of its box, braking at b_l (Inv and Safe_ρ grow with the leader's x and v,
+        so that corner is the worst, as in the proof); the unplanned vehicle right behind
+        the mover at its A (the worst for a follower).  At k then: the mover in Safe_ρ of
+        its next planned command against every vehicle ahead in the target lane (so the
+        monitor will not brake it at once); every planned vehicle behind it there in Inv
+        behind it (the shield checks it from k on); the unplanned vehicle right behind it
+        in Safe_ρ of its A, with its own type's parameters (the braking model's responsible
+        driver may do anything in [−b, A] before it reacts, and Safe_ρ grows with the
+        command, so A covers every choice; vehicles farther back follow that one).  Other
+        movers due into the same lane count as already there (their own checks see this one).
+        """
         P, vtypes, lengths, res = self.P, self.vtypes, self.lengths, view.res
-        x_c, v_c = view.x(tr.id), res[tr.id][SPEED]
         c_type = vtypes[tr.id]
-        a_c = self.accel_of(tr, k, v_c)
+        v0 = res[tr.id][SPEED]
+        x_c, v_c = self._next(view.x(tr.id), v0, self.accel_of(tr, k, v0))
+        a_next = self.accel_of(tr, min(k + 1, tr.k0 + len(tr.pv) - 1), v_c)
         others = [(view.x(o.id), o.id) for o in due if o is not tr and o.li_to == tr.li_to]
         lane = sorted([*view.rows[tr.li_to], *others])
-        behind = [(x, vid) for x, vid in lane if x <= x_c]
+        x_now = view.x(tr.id)
+        behind = [(x, vid) for x, vid in lane if x <= x_now]
         for x, vid in lane[len(behind):]:
-            g = x - lengths[vid] - x_c
-            if not safe_step(FLOAT, P, c_type, vtypes[vid], g, v_c, res[vid][SPEED], a_c):
+            x_l, v_l = self._next(x, res[vid][SPEED], -self.decel[vtypes[vid]])
+            if not safe_step(FLOAT, P, c_type, vtypes[vid], x_l - lengths[vid] - x_c, v_c, v_l, a_next):
                 return False
         for j, (x, vid) in enumerate(reversed(behind)):
-            g, v = x_c - lengths[tr.id] - x, res[vid][SPEED]
-            f_type = vtypes[vid]
+            f_type, v = vtypes[vid], res[vid][SPEED]
             if vid in tracks:
-                a = self.accel_of(tracks[vid], k, v)
+                x_f, v_f = self._next(x, v, self.accel_of(tracks[vid], k, v))
+                ok = inv(FLOAT, P, f_type, c_type, x_c - lengths[tr.id] - x_f, v_f, v_c)
             elif j == 0:
-                a = self.accel[f_type]
+                a_u = self.accel[f_type]
+                x_f, v_f = self._next(x, v, a_u)
+                ok = safe_step(FLOAT, P, f_type, c_type, x_c - lengths[tr.id] - x_f, v_f, v_c, a_u)
             else:
                 continue  # an unplanned vehicle farther back has the one in between as its leader
-            if not safe_step(FLOAT, P, f_type, c_type, g, v, v_c, a):
+            if not ok:
                 return False
         return True
+
+    def _next(self, x: float, v: float, a: float) -> tuple[float, float]:
+        """(x, v) one step on at the constant command a, speed clamped in [0, v_max]."""
+        return step_state(FLOAT, self.P, x, v, a, self.dt)
