@@ -9,7 +9,7 @@ MARK = {"proved": "proved", "counterexample": "**CE**", "unknown": "unknown"}
 
 def _matrix(proof: dict) -> list[str]:
     """Status per path and obligation; each gap.* obligation has a column per traffic
-    model (SPEC §7); a model in which it is not stated yet says so."""
+    model (SPEC §7): the gap in ``constant``, the follower's Room_ρ in ``braking``."""
     obs = [o for o in OBLIGATIONS if o not in ("coverage", "vacuity", "shield")]
     cols = [(o, t) for o in obs for t in (TRAFFIC if o.startswith("gap.") else TRAFFIC[:1])]
     rows: dict[tuple[str, ...], dict[tuple[str, str], str]] = {}
@@ -19,7 +19,7 @@ def _matrix(proof: dict) -> list[str]:
     head = [f"{o} ({t})" if o.startswith("gap.") else o for o, t in cols]
     out = ["| path | " + " | ".join(head) + " |", "|---|" + "---|" * len(cols)]
     for path in sorted(rows):
-        cells = [MARK.get(rows[path].get(c, ""), "not stated" if c[1] == "braking" else "—") for c in cols]
+        cells = [MARK.get(rows[path].get(c, ""), "—") for c in cols]
         out.append(f"| {' > '.join(path)} | " + " | ".join(cells) + " |")
     return out
 
@@ -30,8 +30,10 @@ def _shield(proof: dict) -> list[str]:
         return []
     out = ["### `shield` (braking model)", "",
            "The runtime shield of `strategies/shield.py`, proved in `verify/core/shield.py` for every "
-           "(follower, leader) type pair and every instant of a step; the replay does not run it yet "
-           "(it runs the Ref-12 monitor), and no gap.* obligation is stated for the braking model yet.", "",
+           "(follower, leader) type pair and every instant of a step; the replay runs it for every planned "
+           "vehicle (DEVIATIONS Ref-12).  In the braking model each gap.* obligation states the follower's "
+           "Room_ρ along the predicted motion (room lemma below): the shield then stays silent while traffic "
+           "behaves as predicted and, by this proof, keeps S_safe whatever it does instead.", "",
            "| part | follower behind leader | status | seconds |", "|---|---|---|---|"]
     out += [f"| {e['part']} | {e['follower']} behind {e['leader']} | {MARK[e['status']]} | {e['seconds']} |"
             for e in sh]
@@ -43,8 +45,8 @@ def _lemmas(proof: dict) -> list[str]:
     if not lem:
         return []
     ok = sum(1 for e in lem if e["status"] == "proved")
-    out = [f"### pair lemma: {ok} of {len(lem)} parts proved", "",
-           "What carries a plan's checks to whole states (README, \"Whole states\").", ""]
+    out = [f"### pair and room lemmas: {ok} of {len(lem)} parts proved", "",
+           "What carries a plan's checks to whole states and to every instant (README, \"Whole states\").", ""]
     out += [f"- `{e['id']}` {e['detail']}: {e['status']}" for e in lem if e["status"] != "proved"]
     return out + [""]
 
