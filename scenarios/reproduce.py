@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from scenarios.experiment import RunSpec
+from scenarios.experiment import SHIELD_REASONS, RunSpec
 from scenarios.experiment import run as run_one
 from scenarios.reproduce_report import FIG_COMBOS, figures, readme
 from scenarios.reproduce_stats import ci95, improvement, mean, sum_counts
@@ -144,9 +144,10 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
         row["measured_vehicles"] = {st: {"main": sum(p[i]["main_n"] for p in pairs),
                                          "ramp": sum(p[i]["ramp_n"] for p in pairs)} for i, st in per}
         ctl = [b["control"] for _, b in pairs]
-        row["control"] = {k: sum(c.get(k, 0) for c in ctl) for k in CONTROL_COUNTS}
+        row["control"] = {k: sum(c[k] for c in ctl) for k in CONTROL_COUNTS}
         row["control"]["max_divergence_m"] = max(c["max_divergence_m"] for c in ctl)
         row["control"]["paths"] = sum_counts(c.get("paths", {}) for c in ctl)
+        row["control"]["shield"] = {k: sum(c["shield"][k] for c in ctl) for k in SHIELD_REASONS}
         row["control"]["fail_reasons"] = sum_counts(c.get("fail_reasons", {}) for c in ctl)
         ranks = sum_counts(c.get("candidate_rank", {}) for c in ctl)
         row["control"]["candidate_rank"] = {k: ranks[k] for k in sorted(ranks, key=int)}
@@ -158,11 +159,12 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
 
 STRATS = ("none", "preemptive")
 CONTROL_COUNTS = (
-    "decisions", "adopted", "chained", "fallback", "rejected_slow", "rejected_locked", "rejected_cross",
-    "rejected_guard", "rejected_long", "rejected_late", "candidate_cap", "held",
-    "takeovers", "undefined", "no_candidate", "waited_behind", "gap_accepts", "deferred_merges", "aborts",
-    "aborts_guard", "partial_aborts", "aborts_lane", "lane_failures", "merged_plan", "merged_gap",
-    "merged_free", "merged_lc2013", "relaxed", "forced_releases", "ramp_vehicles_fallback",
+    "decisions", "out_of_domain", "adopted_out_of_domain", "adopted", "chained", "fallback",
+    "rejected_slow", "rejected_locked", "rejected_traffic", "rejected_cross", "rejected_entry",
+    "rejected_long", "rejected_late", "candidate_cap", "held", "takeovers", "undefined", "no_candidate",
+    "waited_behind", "gap_accepts", "gap_refused_entry", "handed_back", "shield_brake_steps",
+    "lane_failures", "merged_plan", "merged_gap", "merged_free", "merged_lc2013", "relaxed",
+    "forced_releases", "ramp_vehicles_fallback",
 )
 
 

@@ -63,37 +63,34 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
                      f" {cell('throughput', 1.0, 0)} |"
                      f" {c['none']} / {c['preemptive']} | {e['none']} / {e['preemptive']} |")
     lines += ["", "## Controller bookkeeping (preemptive, summed over seeds)", "",
-              "What each mechanism of `scenarios/experiment.py` did (its module docstring defines them)."
+              "What each mechanism of `scenarios/experiment/` did (its package docstring defines them)."
               " decisions: times a ramp vehicle was handed to `reference`; adopted (chained: beside"
-              " another running plan); fallback: decisions with no adoptable plan; rejected: feasible"
-              " plans not adopted (R could not stop before the lane end if blocked at its merge point /"
+              " another running plan); fallback: decisions with no adoptable plan; rejected: plans"
+              " not adopted (R could not stop before the lane end if its merge is not made /"
               " a mainline vehicle would end below v_min / last breakpoint later than"
-              " 60 s / locked / conflicting with a running plan / safety net at once);"
+              " 60 s / locked / breaks `traffic_conditions` / conflicting with a running plan /"
+              " the shield would hand it back at once);"
               " takeovers: mainline vehicles handed from a running plan to a new one after re-checking"
-              " the old plan's gaps; aborts: full (safety net before R merged / blocked lane change) and"
-              " partial (one vehicle left the plan); deferred: R's merge retried after a block;"
-              " merged by: plan / gap acceptance / LC2013 (forced release); relaxed: released vehicles"
-              " given a shorter IDM headway.", "",
+              " the old plan's gaps; merged by: plan / gap acceptance (the one unproved merge rule) /"
+              " LC2013 (forced release); relaxed: released vehicles given a shorter IDM headway.", "",
               "| mainline | ramp | decisions | adopted (chained) | fallback |"
-              " rejected late / slow / long / lock / cross / net | takeovers | aborts net / lane / partial |"
-              " deferred |"
+              " rejected late / slow / long / lock / traffic / cross / entry | takeovers |"
               " merged plan / gap / LC2013 | waited behind | relaxed | undefined |"
               " ramp measured (none / pre) | pending at end (none / pre) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in doc["rows"]:
         k, mv, b = row["control"], row["measured_vehicles"], row["insertion_backlog"]
         rej = (f"{k['rejected_late']} / {k['rejected_slow']} / {k['rejected_long']} / {k['rejected_locked']}"
-               f" / {k['rejected_cross']} / {k['rejected_guard']}")
-        ab = f"{k['aborts_guard']} / {k['aborts_lane']} / {k['partial_aborts']}"
+               f" / {k['rejected_traffic']} / {k['rejected_cross']} / {k['rejected_entry']}")
         how = f"{k['merged_plan']} / {k['merged_gap']} / {k['merged_free']}"
         lines.append(f"| {row['mainline']} | {row['ramp']} | {k['decisions']} |"
                      f" {k['adopted']} ({k['chained']}) | {k['fallback']} | {rej} | {k['takeovers']} |"
-                     f" {ab} | {k['deferred_merges']} | {how} |"
-                     f" {k['waited_behind']} | {k['relaxed']} | {k['undefined']} |"
+                     f" {how} | {k['waited_behind']} | {k['relaxed']} | {k['undefined']} |"
                      f" {mv['none']['ramp']} / {mv['preemptive']['ramp']} |"
                      f" {b['none']['pending_end']} / {b['preemptive']['pending_end']} |")
+    lines += shield_table(doc)
     lines += ["", "## Why decisions end in fallback (first failing check of the §3.2.1 candidate p)", "",
-              "`fail_reasons` of `scenarios/experiment.py`: for every decision without an adoptable plan,"
+              "`fail_reasons` of `scenarios/experiment/`: for every decision without an adoptable plan,"
               " the first condition of `strategies.safety` (or `Infeasible` requirement of"
               " `strategies.cases`) that the §3.2.1 candidate p fails; the path names the case.", "",
               "| mainline | ramp | most frequent reasons (count) |", "|---|---|---|"]
@@ -112,6 +109,29 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
               " `fig13_mainline_speed.png`, `fig14_mainline_delay.png`.", ""]
     discussion = _discussion(old)
     return "\n".join(lines) + "\n" + discussion + "\n"
+
+
+def shield_table(doc: dict[str, Any]) -> list[str]:
+    """The proved shield's interventions and the decisions outside the proofs' domain."""
+    reasons = list(doc["rows"][0]["control"]["shield"]) if doc["rows"] else []
+    lines = ["", "## The shield and the proofs' domain (preemptive, summed over seeds)", "",
+             "Interventions of the runtime shield of `strategies/shield.py` (SPEC §7) by reason:"
+             " monitor (Safe_ρ fails, every pair in Inv), outside_invariant (a pair ahead not in Inv),"
+             " a planned lane change not made (the mover ahead / a planned follower / the unplanned"
+             " follower), release_held (a released vehicle kept braking until in Inv); plans handed"
+             " back; vehicle-steps braked at b_f.  Decisions: every state handed to `reference`,"
+             " how many lie outside `strategies.domain.in_domain` (SPEC §3: counted, not silently"
+             " taken), and how many adopted plans were decided on such a state.", "",
+             "| mainline | ramp | " + " | ".join(reasons) + " | handed back | brake steps |"
+             " decisions outside / total | adopted outside / adopted |",
+             "|---|---|" + "---|" * (len(reasons) + 4)]
+    for row in doc["rows"]:
+        k = row["control"]
+        cells = " | ".join(str(k["shield"][r]) for r in reasons)
+        lines.append(f"| {row['mainline']} | {row['ramp']} | {cells} | {k['handed_back']} |"
+                     f" {k['shield_brake_steps']} | {k['out_of_domain']} / {k['decisions']} |"
+                     f" {k['adopted_out_of_domain']} / {k['adopted']} |")
+    return lines
 
 
 def _discussion(old: str | None) -> str:

@@ -298,3 +298,20 @@ def step_state(ar: Arith, P: Params, x: Num, v: Num, a: Num, t: Num) -> tuple[Nu
     if ar.decide(ar.le(t_hit, t), "shield.hit"):
         return x + (v + v_hit) * t_hit * ar.num(HALF) + v_hit * (t - t_hit), v_hit
     return x + v * t + a * t * t * ar.num(HALF), v + a * t
+
+
+def reach_gap(ar: Arith, P: Params, f_type: str, v_f: Num) -> Num:
+    """A gap from f beyond which a leader of any type at any speed in [0, v_max] cannot
+    make the shield intervene: g ≥ reach_gap ⇒ Inv and Safe_ρ(a) for every a in
+    [−b_f, A_f], with b_min the least decel of any type (b' ≥ b_min):
+
+        reach_gap = S + v_f ρ + A_f ρ²/2 + (v_f + A_f ρ)² / (2 b_min).
+
+    Why: a_e ≤ max(a, 0) ≤ A_f, so d̄ ≤ v_f ρ + A_f ρ²/2 and 0 ≤ v̄ ≤ v_f + A_f ρ; excess
+    ≤ v̄² c_f ≤ (v_f + A_f ρ)²/(2 b_min) (the leader's term is ≥ 0); Inv needs only
+    v_f² c_f, which is smaller.  A caller that monitors f against every vehicle ahead may
+    skip those this far away: ``command_lane`` answers the same without them."""
+    rho, a_f = ar.num(P.step), ar.num(P.types[f_type].accel)
+    b_min = min([P.types[f_type].decel, *(t.decel for t in P.types.values())])
+    w = v_f + a_f * rho
+    return ar.num(P.S_safe) + v_f * rho + a_f * rho * rho * ar.num(HALF) + w * w * ar.num(1 / (2 * b_min))

@@ -1,33 +1,22 @@
-"""The preemptive strategy in traffic (``scenarios.experiment``): cross-plan checks,
-the candidate loop, gap acceptance, and a short SUMO run (real SUMO, no mocks)."""
+"""The preemptive strategy in traffic (``scenarios.experiment``): cross-plan checks and gap
+acceptance (units, no simulation).  The shield: ``test_experiment_shield.py``; real SUMO
+runs: ``test_experiment_run.py``."""
 
 from __future__ import annotations
 
-import random
 from types import SimpleNamespace
 from typing import Any
 
 import pytest
 
-from scenarios.experiment import (
-    _LANE,
-    _POS,
-    _SPEED,
-    Preemptive,
-    RunSpec,
-    compatible,
-    handover_ok,
-    rebase,
-    run,
-    try_candidate,
-)
+from scenarios.experiment import Preemptive, compatible, handover_ok, rebase
+from scenarios.experiment.gap_accept import gap_accept
+from scenarios.experiment.observe import LANE, POS, SPEED, lanes
 from scenarios.network import geometry
 from strategies.arith import FLOAT
-from strategies.controllers import decide
 from strategies.kinematics import Trajectory
 from strategies.params import DEFAULT
 from strategies.plan import LANES, Plan, VehiclePlan
-from strategies.state import MergeState, Vehicle, candidates, neighbourhood
 
 
 def _const(vid: str, lane: str, x: float, v: float, vtype: str = "CAV") -> VehiclePlan:
@@ -80,34 +69,6 @@ def test_handover_condition() -> None:
     assert handover_ok(DEFAULT, 50.0, 27.0, 17.5, "CAV", "CAV")
 
 
-def test_try_candidate_is_decide() -> None:
-    rng = random.Random(4)
-    agree = feasible = 0
-    for _ in range(60):
-        R = Vehicle("R", rng.choice(("CAV", "CAT")), "ramp", rng.uniform(-300, -50), rng.uniform(12, 17))
-        outer, x = [], rng.uniform(-500, -350)
-        while x < 250:
-            outer.append(Vehicle(f"o{len(outer)}", rng.choice(("CAV", "CAV", "CAT")), "outer", x,
-                                 rng.uniform(18, 27)))
-            x += rng.uniform(12, 70)
-        inner, x = [], rng.uniform(-500, -350)
-        while x < 250:
-            inner.append(Vehicle(f"i{len(inner)}", "CAV", "inner", x, rng.uniform(20, 27)))
-            x += rng.uniform(12, 70)
-        state = MergeState(R, tuple(outer), tuple(inner))
-        for p in candidates(FLOAT, DEFAULT, state)[:6]:
-            nb = neighbourhood(state, p)
-            mine, _ = try_candidate(DEFAULT, nb)
-            ref = decide(FLOAT, DEFAULT, nb, "reference")
-            ref_ok = ref is not None and ref.feasible
-            assert (mine is not None) == ref_ok
-            if mine is not None and ref is not None:
-                assert mine.path == ref.path
-                feasible += 1
-            agree += 1
-    assert agree >= 300 and feasible >= 5  # both outcomes were exercised
-
-
 class _Api:
     """Records the TraCI calls of ``Preemptive`` (no simulation: a unit test of the rule)."""
 
@@ -126,9 +87,9 @@ def _ctl() -> tuple[Preemptive, dict[str, tuple[int, float]]]:
 
 
 def _res(x_R: float, v_R: float, x_l: float, v_l: float, x_f: float, v_f: float) -> dict[str, dict[int, Any]]:
-    return {"R": {_LANE: "merge_0", _POS: x_R, _SPEED: v_R},
-            "l": {_LANE: "merge_1", _POS: x_l, _SPEED: v_l},
-            "f": {_LANE: "merge_1", _POS: x_f, _SPEED: v_f}}
+    return {"R": {LANE: "merge_0", POS: x_R, SPEED: v_R},
+            "l": {LANE: "merge_1", POS: x_l, SPEED: v_l},
+            "f": {LANE: "merge_1", POS: x_f, SPEED: v_f}}
 
 
 @pytest.mark.parametrize(("x_l", "x_f", "accept"), [
@@ -141,7 +102,7 @@ def test_gap_acceptance(x_l: float, x_f: float, accept: bool) -> None:
     api = _Api()
     res = _res(100.0, 24.0, x_l, 25.0, x_f, 25.0)
     ctl.waiting.add("R")
-    ctl._gap_accept(api, 10.0, res, ctl._lanes(res))
+    gap_accept(ctl, api, res, lanes(res, ctl.lane_map))
     assert (ctl.merging.get("R") == "gap?") is accept
     assert ctl.stats.gap_accepts == int(accept)
     speeds = [c for c in api.calls if c[0] == "setSpeed"]
@@ -153,21 +114,21 @@ def test_gap_acceptance_never_beside_a_planned_vehicle() -> None:
     res = _res(100.0, 24.0, 140.0, 25.0, 60.0, 25.0)
     ctl.waiting.add("R")
     ctl.owner["f"] = SimpleNamespace(target="x")  # type: ignore[assignment]
-    ctl._gap_accept(_Api(), 10.0, res, ctl._lanes(res))
+    gap_accept(ctl, _Api(), res, lanes(res, ctl.lane_map))
     assert "R" not in ctl.merging
 
 
-@pytest.mark.sumo
-def test_short_run_manages_the_ramp_without_collisions() -> None:
-    spec = RunSpec(1000, 600, "preemptive", 1, 90.0, 150.0)
-    a = run(spec)
-    c = a["control"]
-    assert a["collisions"] == []
-    assert c["adopted"] >= 3 and c["merged_plan"] >= 2  # plans really merge ramp vehicles
-    assert c["chained"] >= 1  # consecutive ramp vehicles were planned side by side
-    assert c["max_divergence_m"] < 0.05  # SUMO executed the plans
-    n_ramp = c["merged_plan"] + c["merged_gap"] + c["merged_free"]
-    assert n_ramp >= a["ramp_n"]  # every measured ramp vehicle merged by a counted mechanism
-    b = run(spec)
-    assert {k: v for k, v in b.items() if k not in ("wall_s", "step_time_s", "control_time_s")} == \
-        {k: v for k, v in a.items() if k not in ("wall_s", "step_time_s", "control_time_s")}
+def test_gap_acceptance_keeps_the_shields_entry_condition() -> None:
+    # Both neighbours leave a safe gap, but a vehicle under the shield farther back (g at
+    # 27 m/s, 45 m behind R's rear, R at 10 m/s) would not be in Inv behind R: refused.
+    ctl, _ = _ctl()
+    ctl.vtypes["g"] = "CAV"
+    res = _res(100.0, 10.0, 140.0, 25.0, 60.0, 10.0)
+    res["g"] = {LANE: "merge_1", POS: 50.0, SPEED: 27.0}
+    ctl.waiting.add("R")
+    ctl.braking.add("g")
+    gap_accept(ctl, _Api(), res, lanes(res, ctl.lane_map))
+    assert "R" not in ctl.merging and ctl.stats.gap_refused_entry == 1
+    ctl.braking.discard("g")  # the same vehicle in SUMO's own driving: not the shield's to protect
+    gap_accept(ctl, _Api(), res, lanes(res, ctl.lane_map))
+    assert ctl.merging.get("R") == "gap?" and ctl.stats.gap_refused_entry == 1

@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from scenarios import reproduce
-from scenarios.experiment import crossing, free_flow_time, mean_delay, mean_speed, section
+from scenarios.experiment import SHIELD_REASONS, crossing, free_flow_time, mean_delay, mean_speed, section
 from scenarios.reproduce import ci95, improvement
 from scenarios.traffic import Demand, departures
 
@@ -122,6 +122,16 @@ def test_quick_format_and_measurements(quick: tuple[int, dict[str, Any], Path]) 
         assert d["preemptive"] is not None and math.isfinite(d["preemptive"])
         assert row["ramp_delay"]["none"] is not None
         assert row["collisions"]["none"] == 0
+        # The shield's interventions by reason and the decisions outside the domain.
+        k = row["control"]
+        assert list(k["shield"]) == list(SHIELD_REASONS)
+        assert 0 <= k["out_of_domain"] <= k["decisions"]
+        assert 0 <= k["adopted_out_of_domain"] <= min(k["adopted"], k["out_of_domain"])
+    text = (out / "README.md").read_text(encoding="utf-8")
+    assert "## The shield and the proofs' domain" in text
+    for row in doc["rows"]:
+        k = row["control"]
+        assert f"| {k['out_of_domain']} / {k['decisions']} |" in text
     assert (out / "README.md").is_file() and (out / "fig14_mainline_delay.png").is_file()
 
 

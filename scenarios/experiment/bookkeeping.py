@@ -1,0 +1,127 @@
+"""The ramp's decision order, the merges' bookkeeping and the relaxed IDM headway of
+released vehicles (functions of the driver's state, ``driver.Preemptive``)."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+from scenarios.experiment.decide import ask
+from scenarios.experiment.observe import LANE, POS, SPEED, Results, Rows
+from scenarios.replay import LC_MODE_DEFAULT
+
+if TYPE_CHECKING:
+    from scenarios.experiment.driver import Preemptive
+
+CONTROL_X = -300.0  # m on the ramp: where R is handed to the controller
+REPLAN_PERIOD = 1.0
+STUCK_RELEASE = math.inf  # s at rest before a waiting R is handed to LC2013 (never: gap acceptance)
+RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
+
+
+def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Rows) -> None:
+    """Front to back over the ramp vehicles past ``CONTROL_X``: each unplanned one is
+    asked (every ``REPLAN_PERIOD`` s) once every ramp vehicle ahead of it is planned."""
+    blocked = False  # an unplanned ramp vehicle ahead: FIFO, no plan for the ones behind
+    for x_R, R in reversed(rows[0]):
+        if x_R < CONTROL_X:
+            break
+        if R in ctl.owner:
+            continue
+        if R in ctl.free or R in ctl.braking:  # out of the controller's hands for now
+            blocked = True
+            continue
+        if blocked:  # behind an unplanned ramp vehicle: no plan, but gap acceptance
+            if R not in ctl.waiting:
+                ctl.waiting.add(R)
+                ctl.stats.waited_behind += 1
+            continue
+        blocked = True
+        v_R = res[R][SPEED]
+        if R in ctl.waiting and v_R < 0.05:
+            since = ctl.still_since.setdefault(R, t)
+            if t - since >= STUCK_RELEASE:
+                ctl.waiting.discard(R)
+                ctl.free.add(R)
+                ctl.merging[R] = "free"
+                veh_api.setLaneChangeMode(R, LC_MODE_DEFAULT)
+                veh_api.setSpeed(R, -1)
+                ctl.stats.forced_releases += 1
+                continue
+        else:
+            ctl.still_since.pop(R, None)
+        if t + 1e-9 < ctl.next_ask.get(R, -math.inf) or ctl.merging.get(R) == "gap?":
+            continue
+        ctl.next_ask[R] = t + REPLAN_PERIOD
+        if ask(ctl, veh_api, t, k, res, rows, R, x_R, v_R):
+            blocked = False
+
+
+def merged(ctl: Preemptive, veh_api: Any, res: Results) -> None:
+    """Ramp vehicles that have entered the outer lane leave the ramp bookkeeping."""
+    for vid in list(ctl.merging):
+        r = res.get(vid)
+        how = ctl.merging[vid]
+        if r is None:
+            del ctl.merging[vid]
+            continue
+        if ctl.lane_map[r[LANE]][0] != 0:
+            if how == "gap?":
+                ctl.stats.merged_gap += 1
+                veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
+                veh_api.setSpeed(vid, -1)
+                ctl.merging[vid] = "gap"
+            elif how == "plan":
+                ctl.stats.merged_plan += 1
+                ctl.merging[vid] = "done"
+            elif how == "free":
+                ctl.stats.merged_free += 1
+                ctl.merging[vid] = "done"
+            elif how == "lc":
+                ctl.stats.merged_lc2013 += 1
+                ctl.merging[vid] = "gap"
+            ctl.waiting.discard(vid)
+        elif how == "gap?":
+            ctl.merging.pop(vid)  # SUMO did not change lanes: judged again from scratch
+    for vid in [v for v, h in ctl.merging.items() if h in ("gap", "done")]:
+        r = res.get(vid)
+        if r is None or ctl.lane_map[r[LANE]][1] > 0.0 or r[POS] > 50.0:
+            del ctl.merging[vid]
+
+
+def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Rows) -> None:
+    """Plans leave S_safe (1.24 m) between vehicles; IDM (minGap 2 m, τ 1 s) would brake
+    hard to restore its own gap at once.  A released vehicle closer to its leader than
+    IDM's desired gap gets τ and minGap that fit the gap it has, regained at
+    ``RELAX_RATE`` (SUMO's per-vehicle ``setTau`` / ``setMinGap``)."""
+    if ctl.relax_new:
+        for li in (1, 2):
+            row = rows[li]
+            for (xf, f), (xl, lead) in zip(row, row[1:], strict=False):
+                if f not in ctl.relax_new or f in ctl.owner or f in ctl.braking:
+                    continue
+                gap = xl - ctl.length[ctl.vtypes[lead]] - xf
+                if res[f][SPEED] > res[lead][SPEED] + 0.5:
+                    continue  # closing in: IDM's full caution is needed
+                v = max(res[f][SPEED], 1.0)
+                mg = min(ctl.min_gap, max(0.5, gap - 0.5))
+                tau = min(ctl.tau, max(0.1, (gap - mg) / v))
+                if tau < ctl.tau or mg < ctl.min_gap:
+                    ctl.relax[f] = (t, tau, mg)
+                    veh_api.setTau(f, tau)
+                    veh_api.setMinGap(f, mg)
+                    ctl.stats.relaxed += 1
+        ctl.relax_new.clear()
+    if ctl.relax and k % 10 == 0:
+        for vid, (t0, tau0, mg0) in list(ctl.relax.items()):
+            if vid not in res:
+                del ctl.relax[vid]
+                continue
+            if vid in ctl.owner:
+                continue
+            tau = min(ctl.tau, tau0 + RELAX_RATE * (t - t0))
+            mg = min(ctl.min_gap, mg0 + 2 * RELAX_RATE * (t - t0))
+            veh_api.setTau(vid, tau)
+            veh_api.setMinGap(vid, mg)
+            if tau >= ctl.tau and mg >= ctl.min_gap:
+                del ctl.relax[vid]

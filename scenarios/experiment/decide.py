@@ -1,0 +1,205 @@
+"""One decision of the ``preemptive`` strategy: ramp vehicle R handed to ``reference``.
+
+The whole state (R and every mainline vehicle up to ``MAIN_ZONE_HI``) is checked against
+the proofs' domain (``strategies.domain.in_domain``) and counted (``out_of_domain``,
+``adopted_out_of_domain``): SPEC §3, a decision outside it is counted, never silently
+taken.  The candidates p are tried in the §3.2.1 order; each candidate's plan is
+``strategies.controllers.decide`` and, as in ``strategies.controllers.plan``, it must keep
+``strategies.safety.traffic_conditions`` against the whole state.  The experiment adds
+filters of its own (module docstring of ``scenarios.experiment``), each counted.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+from scenarios.experiment.observe import SPEED, Results, Rows
+from scenarios.experiment.plans import OCC_CACHE, RELEASE_AFTER, last_time
+from strategies.arith import FLOAT, Undefined
+from strategies.cases import Ctx, Infeasible, plan_for
+from strategies.controllers import decide
+from strategies.domain import in_domain
+from strategies.plan import Plan
+from strategies.safety import failing, traffic_conditions
+from strategies.state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
+
+if TYPE_CHECKING:
+    from scenarios.experiment.driver import Preemptive
+
+MAIN_ZONE_HI = 300.0  # m: mainline vehicles up to here are in the controller's state
+MAX_PLAN_TIME = 60.0  # s: plans whose last breakpoint / lane change comes later are not adopted
+# The roadside unit's compute budget per decision: the first MAX_CANDIDATES candidates of
+# the §3.2.1 order (``strategies.controllers.plan`` tries all; ``candidate_rank`` shows
+# which ranks the adopted plans had, ``candidate_cap`` how often the budget ended a search).
+MAX_CANDIDATES = 6
+
+
+def why_not(ctl: Preemptive, nb: Neighbourhood) -> str:
+    """Diagnosis for the report only (the decision was ``decide``'s): the case path and the
+    first check the plan for p fails, named by ``strategies`` itself (vehicle ids replaced
+    by their roles)."""
+    x = Ctx(FLOAT, ctl.P, "reference")
+    try:
+        bad = failing(FLOAT, ctl.P, plan_for(x, nb))
+    except Infeasible as e:
+        return "/".join(x.path) + ": " + str(e)
+    except Undefined as e:
+        return "/".join(x.path) + ": undefined " + str(e)
+    return "/".join(x.path) + ": " + (roles(bad[0], nb) if bad else "traffic")
+
+
+def roles(name: str, nb: Neighbourhood) -> str:
+    """A check's name with vehicle ids replaced by their roles (p, p-1, …)."""
+    names = {}
+    for role in ("R", "p", "pm1", "pp1", "q", "qp1"):
+        v = getattr(nb, role)
+        if v is not None:
+            names[v.id] = {"pm1": "p-1", "pp1": "p+1", "qp1": "q+1"}.get(role, role)
+    head, _, tail = name.partition(":")
+    if not tail:
+        return name
+    parts = tail.replace("->", ":").split(":")
+    if head == "gap":
+        return f"gap:{parts[0]}:{names.get(parts[1], '?')}->{names.get(parts[2], '?')}"
+    return f"{head}:{names.get(parts[0], '?')}"
+
+
+def state_of(ctl: Preemptive, res: Results, rows: Rows, R: str, x_R: float, v_R: float) -> MergeState:
+    """The whole state handed to the controller."""
+    def row(li: int, lane: str) -> tuple[Vehicle, ...]:
+        return tuple(Vehicle(vid, ctl.vtypes[vid], lane, x, res[vid][SPEED]) for x, vid in rows[li]
+                     if x <= MAIN_ZONE_HI)
+    return MergeState(Vehicle(R, ctl.vtypes[R], "ramp", x_R, v_R), row(1, "outer"), row(2, "inner"))
+
+
+def first_accel(ctl: Preemptive, pl: Plan, vid: str) -> float:
+    """The acceleration ``vid`` holds over the first step of ``pl`` (as the driver commands
+    it: the planned speed one step on, within [0, v_max])."""
+    vp = pl.vehicle(vid)
+    v0 = float(vp.traj.v0)
+    v1 = min(ctl.v_max, max(0.0, float(vp.traj.speed(FLOAT, ctl.dt))))
+    return ctl.clamp_accel(vid, (v1 - v0) / ctl.dt)
+
+
+def entry_ok(ctl: Preemptive, pl: Plan, res: Results, rows: Rows) -> bool:
+    """The shield would not hand ``pl`` back at once: every vehicle of it passes the
+    monitor for its first step against everyone ahead (so it enters in Inv)."""
+    for vid in pl.ids:
+        if vid not in res:
+            return False
+        li, x = ctl.where(res, vid)
+        v = res[vid][SPEED]
+        if ctl.shield.command(vid, v, ctl.shield.ahead(rows, res, li, x, vid), first_accel(ctl, pl, vid))[1]:
+            return False
+    return True
+
+
+def ask(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Rows,
+        R: str, x_R: float, v_R: float) -> bool:
+    """Decide for R; True if a plan was adopted."""
+    st, P = ctl.stats, ctl.P
+    st.decisions += 1
+    OCC_CACHE.clear()
+    state = state_of(ctl, res, rows, R, x_R, v_R)
+    d0 = time.perf_counter()
+    inside = in_domain(state, P)
+    ctl.domain_time += time.perf_counter() - d0
+    st.out_of_domain += not inside
+    try:
+        # §3.2.1 scores a vehicle by its arrival time at its own speed: a mainline
+        # vehicle at rest cannot be p (it stays in the state as a neighbour).
+        moving = MergeState(state.R, tuple(v for v in state.outer if v.v > 0.0), state.inner)
+        cands = candidates(FLOAT, P, moving)
+    except Undefined:  # R itself at rest upstream of the acceleration lane (Eq 19)
+        cands = None
+    first_reason = None
+    if cands is not None and not cands:
+        st.no_candidate += 1
+        first_reason = "no moving mainline vehicle" if state.outer else "no mainline vehicle"
+    v_min, a_R = float(P.v_min), float(P.types[state.R.vtype].accel)
+    if cands and v_R < v_min and (max(x_R, 0.0) + (v_min * v_min - v_R * v_R) / (2 * a_R)
+                                  + v_min * ctl.dt > float(P.L_b)):
+        # Every case merges R at v_merge >= v_min (Eq 15) after accelerating at most at
+        # its maximum: from here it cannot do so before the lane end, whatever p is.
+        cands, first_reason = [], "lane.end: v_min out of reach before L_b"
+    for n_cand, p in enumerate(cands or ()):
+        if n_cand >= MAX_CANDIDATES:
+            st.candidate_cap += 1
+            first_reason = first_reason or "candidate budget"
+            break
+        nb = neighbourhood(state, p)
+        pl = decide(FLOAT, P, nb, "reference")
+        why = reject(ctl, pl, state, t, R, res, rows)
+        if why is not None:
+            if first_reason is None:
+                first_reason = why_not(ctl, nb) if why == "infeasible" else why
+            continue
+        assert pl is not None
+        release = t + last_time(pl, P) + RELEASE_AFTER
+        shared = set(pl.ids) & ctl.owner.keys()
+        touched = ctl.chain(pl, t, release, shared)
+        if touched is None:
+            st.rejected_cross += 1
+            first_reason = first_reason or "conflicts with a running plan"
+            continue
+        st.chained += bool(ctl.active)
+        st.takeovers += len(shared)
+        ctl.adopt(veh_api, pl, R, t, k, shared)
+        for a in touched:
+            ctl.hold(a, release)
+        st.candidate_rank[str(n_cand)] += 1
+        st.adopted += 1
+        st.adopted_out_of_domain += not inside
+        st.paths["/".join(pl.path)] += 1
+        ctl.still_since.pop(R, None)
+        return True
+    if cands is None:
+        st.undefined += 1
+        first_reason = "undefined: R at rest upstream of the acceleration lane"
+    st.fallback += 1
+    st.fail_reasons[first_reason or "no mainline vehicle"] += 1
+    if R not in ctl.had_fallback:
+        ctl.had_fallback.add(R)
+        st.ramp_vehicles_fallback += 1
+    ctl.waiting.add(R)
+    return False
+
+
+def reject(ctl: Preemptive, pl: Plan | None, state: MergeState, t: float, R: str,
+           res: Results, rows: Rows) -> str | None:
+    """Why candidate plan ``pl`` is not adopted (counted), or None; cheapest checks first."""
+    st, P = ctl.stats, ctl.P
+    if pl is None:
+        return "infeasible"
+    if not pl.feasible:
+        st.undefined += 1
+        return "undefined " + pl.note
+    if last_time(pl) > MAX_PLAN_TIME:
+        # e.g. a lane change at S_p / v_p of a p crawling in a jam: no roadside unit
+        # commits vehicles that far ahead (and the per-step samples would not fit).
+        st.rejected_long += 1
+        return "plan longer than MAX_PLAN_TIME"
+    vm, xm = float(pl.v_merge), float(pl.merge_x)  # type: ignore[arg-type]
+    if xm + vm * ctl.dt + vm * vm / (2 * ctl.decel[state.R.vtype]) > float(P.L_b):
+        # Abortable merges only: if the shield does not let R merge at x_merge, R must
+        # still be able to stop before the lane end at its Table 1 deceleration (SUMO
+        # would stop it dead at the end, and a ramp vehicle behind could not).
+        st.rejected_late += 1
+        return "merge too late to stop before L_b if blocked"
+    if not ctl.keeps_speed(pl, R):
+        st.rejected_slow += 1
+        return "a mainline vehicle would end below v_min"
+    if any(ctl.owner[v].target == v for v in set(pl.ids) & ctl.owner.keys()):
+        st.rejected_locked += 1  # never take over another plan's ramp vehicle
+        return "locked"
+    if not all(c for _, c in traffic_conditions(FLOAT, P, pl, state)):
+        st.rejected_traffic += 1
+        return "traffic: a vehicle outside the plan"
+    if not entry_ok(ctl, pl, res, rows):
+        st.rejected_entry += 1
+        return "shield: would be handed back at once"
+    return None
+
+
+__all__ = ["MAIN_ZONE_HI", "MAX_CANDIDATES", "MAX_PLAN_TIME", "ask"]

@@ -1,0 +1,327 @@
+"""The ``preemptive`` strategy inside one running simulation: SUMO actuation of the plans,
+the proved shield at every step, hand-backs and releases, the ramp's decision order.
+
+Every step, before SUMO moves (``before_step``), on the last step's observations:
+
+1. each planned lane change due now passes ``Shield.change_block`` or is not made, and its
+   plan is handed back;
+2. every vehicle under a plan is monitored against every vehicle ahead in its lane (and,
+   for the step of a change, in the target lane; a mover counts for its new followers):
+   ``command_lane`` with the acceleration it is about to hold.  A braking answer is the
+   response: it brakes at b_f for the step and its plan is handed back;
+3. a handed-back or released vehicle returns to SUMO's own driving only in Inv with
+   everyone ahead; otherwise it stays under the shield, braking at b_f, and is released
+   at the first step that finds it in Inv (``braking``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from scenarios.experiment.bookkeeping import decide_ramp, merged, relax_gaps
+from scenarios.experiment.gap_accept import gap_accept
+from scenarios.experiment.observe import LANE, POS, SPEED, LaneMap, Results, Rows, lanes, position
+from scenarios.experiment.plans import HOLD_MAX, RELEASE_AFTER, Active, compatible, last_time
+from scenarios.experiment.shielding import Move, Shield
+from scenarios.experiment.stats import ControlStats
+from scenarios.network import Geometry
+from scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
+from scenarios.replay_tracks import Track, complete_lane_change, tracks
+from strategies.arith import FLOAT
+from strategies.params import Params
+from strategies.plan import LANES, Plan
+
+
+class Preemptive:
+    """The ``preemptive`` strategy in one run (module docstrings here and of the package)."""
+
+    def __init__(self, P: Params, geo: Geometry, vtypes: dict[str, str], lane_map: LaneMap) -> None:
+        self.P, self.geo, self.vtypes, self.lane_map = P, geo, vtypes, lane_map
+        self.v_max, self.dt, self.S = float(P.v_max), float(P.step), float(P.S_safe)
+        self.length = {k: float(v.length) for k, v in P.types.items()}
+        self.decel = {k: float(v.decel) for k, v in P.types.items()}
+        self.accel = {k: float(v.accel) for k, v in P.types.items()}
+        self.tau, self.min_gap = float(P.idm_tau), float(P.idm_min_gap)
+        self.shield = Shield(P, vtypes)
+        self.tracks: dict[str, Track] = {}
+        self.owner: dict[str, Active] = {}
+        self.active: list[Active] = []
+        self.braking: set[str] = set()  # out of every plan, braking under the shield until in Inv
+        self.rows: Rows = [[], [], []]  # the last step's vehicles per lane (``after_step``)
+        self.next_ask: dict[str, float] = {}
+        self.still_since: dict[str, float] = {}
+        self.waiting: set[str] = set()  # ramp vehicles in fallback: IDM + gap acceptance
+        self.had_fallback: set[str] = set()
+        self.free: set[str] = set()  # ramp vehicles released to LC2013
+        self.merging: dict[str, str] = {}  # ramp vehicle -> how it is entering the outer lane
+        self.relax_new: set[str] = set()
+        self.relax: dict[str, tuple[float, float, float]] = {}  # vid -> (t0, tau0, minGap0)
+        self.stats = ControlStats()
+        self.domain_time = 0.0  # s spent in ``in_domain`` (not part of the deterministic summary)
+
+    def where(self, res: Results, vid: str) -> tuple[int, float]:
+        return position(res, self.lane_map, vid)
+
+    def clamp_accel(self, vid: str, a: float) -> float:
+        """Into [−b, A] of ``vid``'s type: a plan's per-step samples can leave it by rounding."""
+        vt = self.vtypes[vid]
+        return max(-self.decel[vt], min(self.accel[vt], a))
+
+    def classify(self, a: str, b: str) -> dict[str, Any]:
+        """Who was under control when ``a`` and ``b`` touched: ``same_plan`` (the plan
+        itself is unsafe), ``two_plans``, ``plan_vs_free`` (one planned, one not),
+        ``shield`` (one braking under the shield), ``waiting`` (a ramp vehicle in fallback or
+        just merged by gap acceptance), ``free``."""
+        oa, ob = self.owner.get(a), self.owner.get(b)
+        ga = a in self.waiting or self.merging.get(a) == "gap"
+        gb = b in self.waiting or self.merging.get(b) == "gap"
+        if oa is not None and oa is ob:
+            kind = "same_plan"
+        elif oa is not None and ob is not None:
+            kind = "two_plans"
+        elif oa is not None or ob is not None:
+            kind = "plan_vs_free"
+        elif a in self.braking or b in self.braking:
+            kind = "shield"
+        elif ga or gb:
+            kind = "waiting"
+        else:
+            kind = "free"
+        plans = [None if o is None else {"R": o.target, "t_dec": round(o.t_dec, 1)} for o in (oa, ob)]
+        return {"kind": kind, "collider_plan": plans[0], "victim_plan": plans[1]}
+
+    def departed(self, veh_api: Any, vid: str) -> None:
+        if vid.startswith("r"):
+            veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
+
+    # -- before every step: the shield ----------------------------------------------------
+
+    def before_step(self, veh_api: Any, k: int, res: Results) -> None:
+        rows, sh, st, dt = self.rows, self.shield, self.stats, self.dt
+        t = k * dt
+        planned: dict[str, tuple[float, float]] = {}  # vid -> (planned speed, its acceleration)
+        for vid, tr in self.tracks.items():
+            if vid in res:
+                v_next = tr.pv[min(k - tr.k0, len(tr.pv) - 1)]
+                planned[vid] = (v_next, self.clamp_accel(vid, (v_next - res[vid][SPEED]) / dt))
+        back: dict[int, Active] = {}
+        braked: set[str] = set()  # braking answers of this step
+        moves: list[Move] = []
+        under = self.owner.keys() | self.braking
+        for vid in planned:
+            tr = self.tracks[vid]
+            if tr.lane_change is None or tr.requested or k < tr.k_switch:
+                continue
+            li, x = self.where(res, vid)
+            m = Move(vid, self.vtypes[vid], x, res[vid][SPEED], tr.li_to)
+            why = sh.change_block(rows, res, m, planned[vid][1], under)
+            if why is None:
+                moves.append(m)
+            else:
+                st.intervene(why)
+                back[id(self.owner[vid])] = self.owner[vid]
+        mine = {m.vid: m for m in moves}
+        commands: dict[str, float] = {}
+        for vid, (v_next, a) in planned.items():
+            if id(self.owner[vid]) in back:
+                continue
+            li, x = self.where(res, vid)
+            ahead = sh.ahead(rows, res, li, x, vid, tuple(moves))
+            if vid in mine:  # for the step of its change it is in both lanes
+                ahead += sh.ahead(rows, res, mine[vid].to, x, vid)
+            a_sh, why = sh.command(vid, res[vid][SPEED], ahead, a)
+            if why is None:
+                commands[vid] = v_next if a_sh == (v_next - res[vid][SPEED]) / dt else \
+                    res[vid][SPEED] + a_sh * dt
+            else:
+                st.intervene(why)
+                braked.add(vid)
+                back[id(self.owner[vid])] = self.owner[vid]
+        for act in back.values():
+            st.handed_back += 1
+            self.end_plan(veh_api, act, res, t, braked)
+        for vid, v_cmd in commands.items():
+            tr = self.tracks.get(vid)
+            if tr is not None and v_cmd != tr.last_cmd:
+                veh_api.setSpeed(vid, v_cmd)
+                tr.last_cmd = v_cmd
+        for m in moves:
+            tr = self.tracks.get(m.vid)
+            if tr is None:
+                continue  # its plan was handed back in this step: the change is not made
+            r = res[m.vid]
+            lane_id, _ = self.geo.to_sumo(LANES[m.to], r[POS] + self.lane_map[r[LANE]][1])
+            veh_api.changeLane(m.vid, int(lane_id.rpartition("_")[2]), 0.0)
+            tr.requested = True
+        self.shield_brakes(veh_api, res, t, braked)
+        for vid in self.merging:
+            if self.merging[vid] == "gap?" and vid in res:  # gap acceptance decided last step
+                veh_api.changeLane(vid, 1, 0.0)
+
+    def shield_brakes(self, veh_api: Any, res: Results, t: float, braked: set[str]) -> None:
+        """Vehicles under the shield out of every plan: released in Inv, else braking at b_f
+        for the step (those with a braking answer now brake in any case)."""
+        for vid in sorted(self.braking):
+            if vid not in res:
+                self.braking.discard(vid)
+                continue
+            v = res[vid][SPEED]
+            if vid not in braked:
+                li, x = self.where(res, vid)
+                if self.shield.release_ok(vid, v, self.shield.ahead(self.rows, res, li, x, vid)):
+                    self.braking.discard(vid)
+                    self.to_sumo(veh_api, vid, res, t)
+                    continue
+            veh_api.setSpeed(vid, max(0.0, v - self.decel[self.vtypes[vid]] * self.dt))
+            self.stats.shield_brake_steps += 1
+
+    # -- plans ending: hand-back and release ------------------------------------------------
+
+    def end_plan(self, veh_api: Any, act: Active, res: Results, t: float,
+                 braked: set[str] | frozenset[str] = frozenset(), normal: bool = False) -> None:
+        """``act`` gives up its vehicles: each returns to SUMO's own driving if it is in Inv
+        with everyone ahead, else it stays under the shield, braking (``release_held`` when
+        the plan ended normally).  A ramp vehicle still on the ramp is asked again at once."""
+        if act in self.active:
+            self.active.remove(act)
+        for vid in sorted(act.ids):
+            if self.owner.get(vid) is not act:
+                continue
+            tr = self.tracks.pop(vid, None)
+            del self.owner[vid]
+            if vid not in res:
+                continue
+            li, x = self.where(res, vid)
+            if normal and tr is not None and tr.to_lane is not None and LANES[li] != tr.to_lane:
+                self.stats.lane_failures += 1
+                if len(self.stats.failures) < 20:
+                    self.stats.failures.append({"time": round(t, 1), "vehicle": vid, "what": "lane change"})
+            if vid == act.target and li == 0:
+                self.merging.pop(vid, None)
+                self.next_ask[vid] = t  # asked again at once
+            ok = vid not in braked and self.shield.release_ok(
+                vid, res[vid][SPEED], self.shield.ahead(self.rows, res, li, x, vid))
+            if ok:
+                self.to_sumo(veh_api, vid, res, t)
+            else:
+                if normal:
+                    self.stats.intervene("release_held")
+                self.braking.add(vid)
+        act.ids.clear()
+
+    def to_sumo(self, veh_api: Any, vid: str, res: Results, t: float) -> None:
+        """Hand ``vid`` back to SUMO's own driving (IDM + LC2013)."""
+        on_ramp = self.where(res, vid)[0] == 0
+        veh_api.setSpeed(vid, -1)
+        veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
+        if not on_ramp:
+            self.relax_new.add(vid)
+        keep = on_ramp and vid not in self.free
+        veh_api.setLaneChangeMode(vid, LC_MODE_PLAN if keep else LC_MODE_DEFAULT)
+
+    def adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int, shared: set[str]) -> Active:
+        """Put ``p``'s vehicles under it (``shared`` ones are taken over from running plans)."""
+        for v in shared:
+            self.owner[v].ids.discard(v)
+            self.tracks.pop(v, None)
+            del self.owner[v]
+        release = t + last_time(p, self.P) + RELEASE_AFTER
+        new = tracks(p, t, self.v_max, (k, math.ceil(release / self.dt) + 2, self.dt))
+        act = Active(R, p, set(new), t, release, release)
+        for vid, tr in new.items():
+            tr.k0 = k  # sample index 0 is the decision step
+            self.tracks[vid] = tr
+            self.owner[vid] = act
+            self.braking.discard(vid)
+            veh_api.setSpeedMode(vid, SPEED_MODE_PLAN)
+            veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
+        self.active.append(act)
+        self.waiting.discard(R)
+        self.merging[R] = "plan"
+        return act
+
+    def keeps_speed(self, pl: Plan, R: str) -> bool:
+        """No planned mainline vehicle is slowed below min(v_min, its speed now): v_min is
+        the paper's minimum speed of the outer lane (§3.2.2), and a plan holds its vehicles
+        at their final speeds until it ends (an Eq (30) p+1 braking almost to a stop would
+        block the mainline for the whole hold)."""
+        v_min = float(self.P.v_min)
+        for vp in pl.vehicles:
+            if vp.id == R:
+                continue
+            floor = min(v_min, float(vp.traj.v0)) - 1e-9
+            if any(float(pc.v) < floor for pc in vp.traj.pieces(FLOAT)):
+                return False
+        return True
+
+    def chain(self, pl: Plan, t: float, release: float, shared: set[str]) -> list[Active] | None:
+        """Can ``pl`` (released at ``release``) run beside the running plans?  Invariant:
+        every two running plans are ``compatible`` up to the earlier of their releases.
+        A running plan A that is compatible with ``pl`` only if it is held (its vehicles
+        keep their final planned speeds) until ``release`` is held, after re-checking A
+        against every other running plan up to the new earlier release.  Returns the
+        plans to hold, or None if ``pl`` conflicts."""
+        P = self.P
+        hold: list[Active] = []
+        for a in self.active:
+            ids = a.ids - shared
+            if compatible(pl, a.plan, t - a.t_dec, min(a.release_at, release) - t, P, ids):
+                continue
+            if a.release_at < release <= a.release0 + HOLD_MAX and \
+                    compatible(pl, a.plan, t - a.t_dec, release - t, P, ids):
+                hold.append(a)
+                continue
+            return None
+        if not hold:
+            return hold
+        new_rel = {id(a): max(a.release_at, release) if a in hold else a.release_at for a in self.active}
+        for i, a in enumerate(self.active):
+            for b in self.active[i + 1:]:
+                if a not in hold and b not in hold:
+                    continue
+                h_old = min(a.release_at, b.release_at)
+                h_new = min(new_rel[id(a)], new_rel[id(b)])
+                if h_new > h_old and not compatible(a.plan, b.plan, t - b.t_dec, h_new - t, P,
+                                                    b.ids - shared, t - a.t_dec, a.ids - shared):
+                    return None
+        return hold
+
+    def hold(self, act: Active, until: float) -> None:
+        """Keep ``act``'s vehicles on their plan (final planned speeds) until ``until``."""
+        if act.release_at >= until:
+            return
+        act.release_at = until
+        self.stats.held += 1
+        k_end = math.ceil(until / self.dt) + 2
+        for vid in act.ids:
+            tr = self.tracks.get(vid)
+            if tr is not None and tr.k0 + len(tr.pv) <= k_end:
+                tr.sample(tr.k0, k_end + 20, self.dt)
+
+    # -- after every step -----------------------------------------------------------------
+
+    def after_step(self, veh_api: Any, k: int, res: Results) -> None:
+        t = k * self.dt
+        gone = []
+        for vid, tr in self.tracks.items():
+            r = res.get(vid)
+            if r is None:
+                gone.append(vid)  # left the network: no plan controls it any more
+                continue
+            if tr.requested and not tr.changed:
+                complete_lane_change(veh_api, self.geo, self.lane_map, tr, r)
+            d = abs(self.where(res, vid)[1] - tr.px[min(k - tr.k0, len(tr.px) - 1)])
+            self.stats.max_divergence_m = max(self.stats.max_divergence_m, d)
+        for vid in gone:
+            del self.tracks[vid]
+            act = self.owner.pop(vid, None)
+            if act is not None:
+                act.ids.discard(vid)
+        self.rows = rows = lanes(res, self.lane_map)
+        for act in [a for a in self.active if t + 1e-9 >= a.release_at or not a.ids]:
+            self.end_plan(veh_api, act, res, t, normal=True)
+        merged(self, veh_api, res)
+        decide_ramp(self, veh_api, t, k, res, rows)
+        gap_accept(self, veh_api, res, rows)
+        relax_gaps(self, veh_api, t, k, res, rows)

@@ -1,0 +1,75 @@
+"""What the ``preemptive`` strategy counts in one run (``ControlStats``) and its summary."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+# The shield's intervention reasons (``scenarios.experiment.shielding``), in report order.
+SHIELD_REASONS = (
+    "monitor",  # command_lane: Safe_ρ fails against a vehicle ahead, every pair in Inv
+    "outside_invariant",  # command_lane: some pair ahead not in Inv (a cut-in, an uncovered leader)
+    "lane_change.ahead",  # planned change not made: the mover breaks Safe_ρ in the target lane
+    "lane_change.planned_follower",  # … a planned follower there would not be in Inv behind it
+    "lane_change.follower",  # … its unplanned new follower would break its own Safe_ρ
+    "release_held",  # a released vehicle not in Inv with everyone ahead: kept braking
+)
+
+
+@dataclass
+class ControlStats:
+    decisions: int = 0  # times a ramp vehicle was handed to ``reference``
+    out_of_domain: int = 0  # of those, states outside the proofs' domain (``strategies.domain``)
+    adopted_out_of_domain: int = 0  # adopted plans decided on such a state
+    adopted: int = 0  # plans adopted (each merges one ramp vehicle)
+    chained: int = 0  # of those, adopted while another plan was running (cross-checked)
+    fallback: int = 0  # decisions with no adoptable plan: R waits (IDM + gap acceptance)
+    no_candidate: int = 0  # no mainline vehicle at all in the control zone
+    undefined: int = 0  # a formula undefined at this state (counted per candidate)
+    rejected_locked: int = 0  # feasible plans skipped: they name the R of a running plan
+    rejected_traffic: int = 0  # plans skipped: they break ``strategies.safety.traffic_conditions``
+    takeovers: int = 0  # mainline vehicles handed from a running plan to a new one (re-checked)
+    held: int = 0  # running plans held longer because a new plan shares a lane with them
+    rejected_cross: int = 0  # feasible plans skipped: they conflict with a running plan
+    rejected_entry: int = 0  # feasible plans skipped: the shield would hand them back at once
+    rejected_slow: int = 0  # feasible plans skipped: a mainline vehicle would end below v_min
+    rejected_long: int = 0  # feasible plans skipped: last breakpoint beyond MAX_PLAN_TIME
+    rejected_late: int = 0  # feasible plans skipped: R could not stop before L_b if blocked at x_merge
+    waited_behind: int = 0  # ramp vehicles put in fallback unasked: an unplanned one was ahead (FIFO)
+    relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
+    gap_accepts: int = 0  # fallback merges into a gap that is already safe
+    gap_refused_entry: int = 0  # gaps gap acceptance left: a vehicle behind under the shield not in Inv
+    forced_releases: int = 0  # waiting R at rest for STUCK_RELEASE s, released to LC2013
+    handed_back: int = 0  # plans the shield handed back (any reason of ``shield``)
+    shield_brake_steps: int = 0  # vehicle-steps braked at b_f by the shield
+    lane_failures: int = 0
+    merged_plan: int = 0  # ramp vehicles that entered the outer lane by a plan
+    merged_gap: int = 0  # … by gap acceptance
+    merged_free: int = 0  # … by LC2013 after a forced release
+    merged_lc2013: int = 0  # … by LC2013 while waiting (no planned vehicle beside it)
+    ramp_vehicles_fallback: int = 0  # ramp vehicles that had at least one fallback
+    max_divergence_m: float = 0.0
+    candidate_cap: int = 0  # decisions that stopped at MAX_CANDIDATES candidates
+    shield: Counter[str] = field(default_factory=Counter)  # interventions by reason
+    candidate_rank: Counter[str] = field(default_factory=Counter)  # §3.2.1 rank of the adopted p
+    paths: Counter[str] = field(default_factory=Counter)  # case paths of the adopted plans
+    fail_reasons: Counter[str] = field(default_factory=Counter)  # first failing check, §3.2.1 p
+    failures: list[dict[str, Any]] = field(default_factory=list)
+
+    def intervene(self, reason: str) -> None:
+        if reason not in SHIELD_REASONS:
+            raise ValueError(f"unknown shield reason {reason!r}")
+        self.shield[reason] += 1
+
+    def summary(self) -> dict[str, Any]:
+        """The run's ``control`` block: every counter, the counters by key in a fixed order."""
+        counters = ("shield", "candidate_rank", "paths", "fail_reasons", "failures")
+        out: dict[str, Any] = {k: v for k, v in asdict(self).items() if k not in counters}
+        out["shield"] = {r: self.shield[r] for r in SHIELD_REASONS}
+        out["candidate_rank"] = {k: self.candidate_rank[k] for k in sorted(self.candidate_rank, key=int)}
+        out["paths"] = dict(sorted(self.paths.items()))
+        out["fail_reasons"] = dict(sorted(self.fail_reasons.items(), key=lambda kv: (-kv[1], kv[0])))
+        out["failures"] = self.failures[:20]
+        out["max_divergence_m"] = round(self.max_divergence_m, 4)
+        return out
