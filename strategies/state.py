@@ -89,16 +89,20 @@ def first_candidate(ar: Arith, P: Params, R: Vehicle, p: Vehicle, others: list[V
 def neighbourhood(state: MergeState, p: Vehicle) -> Neighbourhood:
     """p's neighbours by position: p−1 the nearest outer vehicle ahead, p+1 behind;
     q the nearest inner vehicle whose front is at or ahead of p's, q+1 the nearest behind."""
-    ahead = [v for v in state.outer if v.id != p.id and float(v.x) > float(p.x)]
-    behind = [v for v in state.outer if v.id != p.id and float(v.x) <= float(p.x)]
-    iq = [v for v in state.inner if float(v.x) >= float(p.x)]
-    iqb = [v for v in state.inner if float(v.x) < float(p.x)]
-    pick = lambda vs, key: min(vs, key=key) if vs else None  # noqa: E731
+    # Each position converted once: over exact numbers float() is costly, and the
+    # experiment asks this for every candidate of every decision (``in_domain``).
+    px = float(p.x)
+    outer = [(float(v.x), v) for v in state.outer if v.id != p.id]
+    inner = [(float(v.x), v) for v in state.inner]
+
+    def nearest(xs: list[tuple[float, Vehicle]], sign: float) -> Vehicle | None:
+        return min(xs, key=lambda e: sign * e[0])[1] if xs else None  # first of equals, as before
+
     return Neighbourhood(
         R=state.R,
         p=p,
-        pm1=pick(ahead, lambda v: float(v.x)),
-        pp1=pick(behind, lambda v: -float(v.x)),
-        q=pick(iq, lambda v: float(v.x)),
-        qp1=pick(iqb, lambda v: -float(v.x)),
+        pm1=nearest([e for e in outer if e[0] > px], 1.0),
+        pp1=nearest([e for e in outer if e[0] <= px], -1.0),
+        q=nearest([e for e in inner if e[0] >= px], 1.0),
+        qp1=nearest([e for e in inner if e[0] < px], -1.0),
     )
