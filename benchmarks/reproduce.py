@@ -33,6 +33,9 @@ def ratio(mainline: int, ramp: int, warmup: float, duration: float) -> dict[str,
         out[f"{strategy}_wall_s"] = time.perf_counter() - t0
         out[f"{strategy}_step_s"] = res["step_time_s"]
         out[f"{strategy}_control_s"] = res.get("control_time_s", 0.0)
+        # in_domain of every decision (SPEC §3), inside the controller's time.
+        out[f"{strategy}_domain_s"] = res.get("domain_time_s", 0.0)
+        out[f"{strategy}_decisions"] = res.get("control", {}).get("decisions", 0)
         out[f"{strategy}_collisions"] = len(res["collisions"])
     out["ratio_wall"] = out["preemptive_wall_s"] / out["none_wall_s"]
     return out
@@ -56,7 +59,8 @@ def main() -> None:
     print(f"combination {args.combo[0]}/{args.combo[1]}, 3900 s simulated each:")
     for st in ("none", "preemptive"):
         print(f"  {st:10s} {r[st + '_wall_s']:7.1f} s wall ({r[st + '_step_s']:.1f} s in simulationStep,"
-              f" {r[st + '_control_s']:.1f} s in the controller; {r[st + '_collisions']} collisions)")
+              f" {r[st + '_control_s']:.1f} s in the controller, of which {r[st + '_domain_s']:.1f} s in"
+              f" in_domain over {r[st + '_decisions']} decisions; {r[st + '_collisions']} collisions)")
     print(f"  controlled / uncontrolled = {r['ratio_wall']:.2f} (target <= 2)")
     table = Path("reports/paper/table2.json")
     if table.is_file() and not args.estimate:

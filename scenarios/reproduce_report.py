@@ -74,14 +74,15 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
               " the old plan's gaps; merged by: plan / gap acceptance (the one unproved merge rule) /"
               " LC2013 (forced release); relaxed: released vehicles given a shorter IDM headway.", "",
               "| mainline | ramp | decisions | adopted (chained) | fallback |"
-              " rejected late / slow / long / lock / traffic / cross / entry | takeovers |"
+              " rejected late / slow / long / lock / traffic / cross / entry / gate | takeovers |"
               " merged plan / gap / LC2013 | waited behind | relaxed | undefined |"
               " ramp measured (none / pre) | pending at end (none / pre) |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in doc["rows"]:
         k, mv, b = row["control"], row["measured_vehicles"], row["insertion_backlog"]
         rej = (f"{k['rejected_late']} / {k['rejected_slow']} / {k['rejected_long']} / {k['rejected_locked']}"
-               f" / {k['rejected_traffic']} / {k['rejected_cross']} / {k['rejected_entry']}")
+               f" / {k['rejected_traffic']} / {k['rejected_cross']} / {k['rejected_entry']}"
+               f" / {k['rejected_gate']}")
         how = f"{k['merged_plan']} / {k['merged_gap']} / {k['merged_free']}"
         lines.append(f"| {row['mainline']} | {row['ramp']} | {k['decisions']} |"
                      f" {k['adopted']} ({k['chained']}) | {k['fallback']} | {rej} | {k['takeovers']} |"

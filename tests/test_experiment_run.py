@@ -11,10 +11,10 @@ import pytest
 
 from scenarios.experiment import SHIELD_REASONS, TIMING_KEYS, RunSpec, run
 
-# 1000 veh/h/lane and 300 veh/h on the ramp, seed 0, 60 s warm-up + 240 s: plans are
-# adopted and merge, and the shield refuses planned merges whose new follower would not
-# be in Inv (measured: 10 adopted, 6 merged by plan, 4 handed back).
-SPEC = RunSpec(1000, 300, "preemptive", 0, 60.0, 240.0)
+# 1400 veh/h/lane and 600 veh/h on the ramp, seed 1, 60 s warm-up + 240 s: plans are
+# adopted and merge, and once a planned vehicle's Safe_ρ fails against a vehicle ahead, so
+# the shield must brake it (measured: 4 adopted, 3 merged by plan, 1 monitor hand-back).
+SPEC = RunSpec(1400, 600, "preemptive", 1, 60.0, 240.0)
 
 
 def _bytes(res: dict[str, Any]) -> bytes:
@@ -32,10 +32,10 @@ def test_the_shield_intervenes_and_is_counted(runs: tuple[dict[str, Any], dict[s
     c = a["control"]
     assert a["collisions"] == []
     assert list(c["shield"]) == list(SHIELD_REASONS)
-    assert sum(c["shield"].values()) >= 1 and c["handed_back"] >= 1
+    assert c["shield"]["monitor"] >= 1 and c["handed_back"] >= 1 and c["shield_brake_steps"] >= 1
     # Every hand-back has a reason; release_held is a release, not a hand-back.
     assert c["handed_back"] == sum(v for k, v in c["shield"].items() if k != "release_held")
-    assert c["adopted"] >= 3 and c["merged_plan"] >= 1  # plans still merge ramp vehicles
+    assert c["adopted"] >= 2 and c["merged_plan"] >= 1  # plans still merge ramp vehicles
     assert c["max_divergence_m"] < 0.05  # SUMO executed the plans it was not told to leave
     n_ramp = c["merged_plan"] + c["merged_gap"] + c["merged_free"]
     assert n_ramp >= a["ramp_n"]  # every measured ramp vehicle merged by a counted mechanism

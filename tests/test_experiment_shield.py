@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 
 from scenarios.experiment import Preemptive
+from scenarios.experiment.decide import gates_ok
 from scenarios.experiment.observe import LANE, POS, SPEED, lanes
 from scenarios.experiment.shielding import Move, Shield
 from scenarios.network import geometry
@@ -152,3 +153,17 @@ def test_a_plan_that_traffic_leaves_alone_is_not_touched() -> None:
     ctl.before_step(api, 1, res)
     assert sum(ctl.stats.shield.values()) == 0 and ctl.owner
     assert api.speeds("f") == [pytest.approx(25.0)]
+
+
+@pytest.mark.parametrize(("lead_gap", "ok"), [(1.5, False), (30.0, True)])
+def test_a_plan_whose_merge_the_shield_would_refuse_is_not_adopted(lead_gap: float, ok: bool) -> None:
+    # R merges at t = 1 s behind a planned leader at its speed: 1.5 m (S_safe, not a
+    # step of reaction) is refused at the gate; 30 m is not.
+    ctl = _driver({"R": "CAV", "a": "CAV"})
+    x_R, v = 100.0, 20.0
+    x_a = x_R + 5.0 + lead_gap
+    res = {"R": {LANE: "merge_0", POS: x_R, SPEED: v}, "a": {LANE: "merge_1", POS: x_a, SPEED: v}}
+    plan = Plan("reference", ("test",), True, (
+        VehiclePlan("R", "CAV", "ramp", Trajectory(x_R, v, ((0.0, 0.0),)), 1.0, "outer"),
+        VehiclePlan("a", "CAV", "outer", Trajectory(x_a, v, ((0.0, 0.0),)))))
+    assert gates_ok(ctl, plan, res, lanes(res, ctl.lane_map)) is ok

@@ -22,7 +22,8 @@ paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
     lane up to the earlier release, closed form — mainline vehicles of a running plan may
     be taken over by the new one (``takeovers``) only under this check (``rejected_cross``);
   - the shield would not hand it back at once: every vehicle passes the monitor for its
-    first step (``rejected_entry``);
+    first step (``rejected_entry``), and it would make the plan's lane changes on the
+    predicted state (``rejected_gate``, ``decide.gates_ok``);
   - R could still stop before the lane end if its merge is not made (``rejected_late``),
     no mainline vehicle is slowed below v_min (``rejected_slow``), and it ends within
     ``MAX_PLAN_TIME`` (``rejected_long``).

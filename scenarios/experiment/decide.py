@@ -11,16 +11,19 @@ filters of its own (module docstring of ``scenarios.experiment``), each counted.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING, Any
 
 from scenarios.experiment.observe import SPEED, Results, Rows
 from scenarios.experiment.plans import OCC_CACHE, RELEASE_AFTER, last_time
+from scenarios.experiment.shielding import Move
+from scenarios.replay_tracks import EPS_T
 from strategies.arith import FLOAT, Undefined
 from strategies.cases import Ctx, Infeasible, plan_for
 from strategies.controllers import decide
 from strategies.domain import in_domain
-from strategies.plan import Plan
+from strategies.plan import LANES, Plan
 from strategies.safety import failing, traffic_conditions
 from strategies.state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
 
@@ -91,6 +94,42 @@ def entry_ok(ctl: Preemptive, pl: Plan, res: Results, rows: Rows) -> bool:
         li, x = ctl.where(res, vid)
         v = res[vid][SPEED]
         if ctl.shield.command(vid, v, ctl.shield.ahead(rows, res, li, x, vid), first_accel(ctl, pl, vid))[1]:
+            return False
+    return True
+
+
+def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: Rows) -> bool:
+    """The shield would make every lane change of ``pl`` as planned if traffic behaves as
+    the controller predicts (planned vehicles on their plans, every other vehicle in its
+    lane at its speed): ``Shield.change_block`` on the predicted state of the step that
+    gates the change.  Without it most §3.2.2 merges (S_safe behind p−1, or S_safe in front
+    of a p+1 that brakes less hard than R) are adopted only to be refused at the merge."""
+    dt, under = ctl.dt, set(pl.ids) | ctl.owner.keys() | ctl.braking
+    for vp in pl.vehicles:
+        if vp.lane_change is None or vp.to_lane is None:
+            continue
+        # The driver gates the change before the step ending at its first step instant
+        # (``Track.k_switch``), on the observations of that step's start.
+        n = max(1, math.ceil((float(vp.lane_change) - EPS_T) / dt))
+        tau = (n - 1) * dt
+        pred: Results = {}
+        grid: Rows = [[], [], []]
+        for li, row in enumerate(rows):
+            for x, vid in row:
+                if vid not in pl.ids:
+                    pred[vid] = {SPEED: res[vid][SPEED]}
+                    grid[li].append((x + res[vid][SPEED] * tau, vid))
+        for w in pl.vehicles:
+            v = min(ctl.v_max, max(0.0, float(w.traj.speed(FLOAT, tau))))
+            pred[w.id] = {SPEED: v}
+            grid[LANES.index(w.lane_at(tau))].append((float(w.traj.position(FLOAT, tau)), w.id))
+        for row in grid:
+            row.sort()
+        me = pred[vp.id][SPEED]
+        nxt = min(ctl.v_max, max(0.0, float(vp.traj.speed(FLOAT, tau + dt))))
+        x = float(vp.traj.position(FLOAT, tau))
+        m = Move(vp.id, vp.vtype, x, me, LANES.index(vp.to_lane))
+        if ctl.shield.change_block(grid, pred, m, ctl.clamp_accel(vp.id, (nxt - me) / dt), under):
             return False
     return True
 
@@ -199,6 +238,9 @@ def reject(ctl: Preemptive, pl: Plan | None, state: MergeState, t: float, R: str
     if not entry_ok(ctl, pl, res, rows):
         st.rejected_entry += 1
         return "shield: would be handed back at once"
+    if not gates_ok(ctl, pl, res, rows):
+        st.rejected_gate += 1
+        return "shield: would refuse its lane change as predicted"
     return None
 
 

@@ -33,6 +33,7 @@ class ControlStats:
     held: int = 0  # running plans held longer because a new plan shares a lane with them
     rejected_cross: int = 0  # feasible plans skipped: they conflict with a running plan
     rejected_entry: int = 0  # feasible plans skipped: the shield would hand them back at once
+    rejected_gate: int = 0  # … the shield would refuse a lane change of theirs as predicted
     rejected_slow: int = 0  # feasible plans skipped: a mainline vehicle would end below v_min
     rejected_long: int = 0  # feasible plans skipped: last breakpoint beyond MAX_PLAN_TIME
     rejected_late: int = 0  # feasible plans skipped: R could not stop before L_b if blocked at x_merge
