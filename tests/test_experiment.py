@@ -11,8 +11,9 @@ import pytest
 
 from scenarios.experiment import Preemptive, compatible, handover_ok, rebase
 from scenarios.experiment.gap_accept import gap_accept
-from scenarios.experiment.observe import LANE, POS, SPEED, lanes
+from scenarios.experiment.observe import lanes
 from scenarios.network import geometry
+from scenarios.replay_sumo import LANE, POS, SPEED
 from strategies.arith import FLOAT
 from strategies.kinematics import Trajectory
 from strategies.params import DEFAULT

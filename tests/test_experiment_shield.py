@@ -10,9 +10,10 @@ import pytest
 
 from scenarios.experiment import Preemptive
 from scenarios.experiment.decide import gates_ok
-from scenarios.experiment.observe import LANE, POS, SPEED, lanes
+from scenarios.experiment.observe import lanes
 from scenarios.experiment.shielding import Move, Shield
 from scenarios.network import geometry
+from scenarios.replay_sumo import LANE, POS, SPEED
 from strategies.arith import FLOAT
 from strategies.kinematics import Trajectory
 from strategies.params import DEFAULT

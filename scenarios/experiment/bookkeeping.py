@@ -7,8 +7,9 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from scenarios.experiment.decide import ask
-from scenarios.experiment.observe import LANE, POS, SPEED, Results, Rows
+from scenarios.experiment.observe import LaneRows
 from scenarios.replay import LC_MODE_DEFAULT
+from scenarios.replay_sumo import LANE, POS, SPEED, Results
 
 if TYPE_CHECKING:
     from scenarios.experiment.driver import Preemptive
@@ -19,7 +20,7 @@ STUCK_RELEASE = math.inf  # s at rest before a waiting R is handed to LC2013 (ne
 RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
 
 
-def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Rows) -> None:
+def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:
     """Front to back over the ramp vehicles past ``CONTROL_X``: each unplanned one is
     asked (every ``REPLAN_PERIOD`` s) once every ramp vehicle ahead of it is planned."""
     blocked = False  # an unplanned ramp vehicle ahead: FIFO, no plan for the ones behind
@@ -89,7 +90,7 @@ def merged(ctl: Preemptive, veh_api: Any, res: Results) -> None:
             del ctl.merging[vid]
 
 
-def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Rows) -> None:
+def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:
     """Plans leave S_safe (1.24 m) between vehicles; IDM (minGap 2 m, τ 1 s) would brake
     hard to restore its own gap at once.  A released vehicle closer to its leader than
     IDM's desired gap gets τ and minGap that fit the gap it has, regained at

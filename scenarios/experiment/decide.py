@@ -15,9 +15,10 @@ import math
 import time
 from typing import TYPE_CHECKING, Any
 
-from scenarios.experiment.observe import SPEED, Results, Rows
+from scenarios.experiment.observe import LaneRows
 from scenarios.experiment.plans import OCC_CACHE, RELEASE_AFTER, last_time
 from scenarios.experiment.shielding import Move
+from scenarios.replay_sumo import SPEED, Results
 from scenarios.replay_tracks import EPS_T
 from strategies.arith import FLOAT, Undefined
 from strategies.cases import Ctx, Infeasible, plan_for
@@ -68,7 +69,7 @@ def roles(name: str, nb: Neighbourhood) -> str:
     return f"{head}:{names.get(parts[0], '?')}"
 
 
-def state_of(ctl: Preemptive, res: Results, rows: Rows, R: str, x_R: float, v_R: float) -> MergeState:
+def state_of(ctl: Preemptive, res: Results, rows: LaneRows, R: str, x_R: float, v_R: float) -> MergeState:
     """The whole state handed to the controller."""
     def row(li: int, lane: str) -> tuple[Vehicle, ...]:
         return tuple(Vehicle(vid, ctl.vtypes[vid], lane, x, res[vid][SPEED]) for x, vid in rows[li]
@@ -85,7 +86,7 @@ def first_accel(ctl: Preemptive, pl: Plan, vid: str) -> float:
     return ctl.clamp_accel(vid, (v1 - v0) / ctl.dt)
 
 
-def entry_ok(ctl: Preemptive, pl: Plan, res: Results, rows: Rows) -> bool:
+def entry_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows) -> bool:
     """The shield would not hand ``pl`` back at once: every vehicle of it passes the
     monitor for its first step against everyone ahead (so it enters in Inv)."""
     for vid in pl.ids:
@@ -98,7 +99,7 @@ def entry_ok(ctl: Preemptive, pl: Plan, res: Results, rows: Rows) -> bool:
     return True
 
 
-def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: Rows) -> bool:
+def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows) -> bool:
     """The shield would make every lane change of ``pl`` as planned if traffic behaves as
     the controller predicts (planned vehicles on their plans, every other vehicle in its
     lane at its speed): ``Shield.change_block`` on the predicted state of the step that
@@ -113,7 +114,7 @@ def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: Rows) -> bool:
         n = max(1, math.ceil((float(vp.lane_change) - EPS_T) / dt))
         tau = (n - 1) * dt
         pred: Results = {}
-        grid: Rows = [[], [], []]
+        grid: LaneRows = [[], [], []]
         for li, row in enumerate(rows):
             for x, vid in row:
                 if vid not in pl.ids:
@@ -134,7 +135,7 @@ def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: Rows) -> bool:
     return True
 
 
-def ask(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Rows,
+def ask(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows,
         R: str, x_R: float, v_R: float) -> bool:
     """Decide for R; True if a plan was adopted."""
     st, P = ctl.stats, ctl.P
@@ -206,7 +207,7 @@ def ask(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Row
 
 
 def reject(ctl: Preemptive, pl: Plan | None, state: MergeState, t: float, R: str,
-           res: Results, rows: Rows) -> str | None:
+           res: Results, rows: LaneRows) -> str | None:
     """Why candidate plan ``pl`` is not adopted (counted), or None; cheapest checks first."""
     st, P = ctl.stats, ctl.P
     if pl is None:

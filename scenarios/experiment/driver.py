@@ -21,12 +21,13 @@ from typing import Any
 
 from scenarios.experiment.bookkeeping import decide_ramp, merged, relax_gaps
 from scenarios.experiment.gap_accept import gap_accept
-from scenarios.experiment.observe import LANE, POS, SPEED, LaneMap, Results, Rows, lanes, position
+from scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
 from scenarios.experiment.plans import HOLD_MAX, RELEASE_AFTER, Active, compatible, last_time
 from scenarios.experiment.shielding import Move, Shield
 from scenarios.experiment.stats import ControlStats
 from scenarios.network import Geometry
 from scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
+from scenarios.replay_sumo import LANE, POS, SPEED, Results
 from scenarios.replay_tracks import Track, complete_lane_change, tracks
 from strategies.arith import FLOAT
 from strategies.params import Params
@@ -48,7 +49,7 @@ class Preemptive:
         self.owner: dict[str, Active] = {}
         self.active: list[Active] = []
         self.braking: set[str] = set()  # out of every plan, braking under the shield until in Inv
-        self.rows: Rows = [[], [], []]  # the last step's vehicles per lane (``after_step``)
+        self.rows: LaneRows = [[], [], []]  # the last step's vehicles per lane (``after_step``)
         self.next_ask: dict[str, float] = {}
         self.still_since: dict[str, float] = {}
         self.waiting: set[str] = set()  # ramp vehicles in fallback: IDM + gap acceptance

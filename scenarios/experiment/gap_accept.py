@@ -24,8 +24,9 @@ import math
 from bisect import bisect_right
 from typing import TYPE_CHECKING, Any
 
-from scenarios.experiment.observe import SPEED, Results, Rows
+from scenarios.experiment.observe import LaneRows
 from scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN
+from scenarios.replay_sumo import SPEED, Results
 
 if TYPE_CHECKING:
     from scenarios.experiment.driver import Preemptive
@@ -61,7 +62,7 @@ def seek(ctl: Preemptive, res: Results, outer: list[tuple[float, str]], i: int, 
     return min(ctl.v_max, best[2] + SEEK_GAIN * (best[1] - x_R))
 
 
-def gap_accept(ctl: Preemptive, veh_api: Any, res: Results, rows: Rows) -> None:
+def gap_accept(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:
     """One step of the rule for every waiting R (module docstring); counted as
     ``gap_accepts``; the lane change itself is requested before the next step."""
     if not ctl.waiting:

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from scenarios.experiment.observe import FUEL, LANE, POS, SPEED, LaneMap, Results
+from scenarios.experiment.observe import FUEL, LaneMap
+from scenarios.replay_sumo import LANE, POS, SPEED, Results
 from strategies.params import DEFAULT, Params
 
 MAIN_IN, RAMP_IN, X_OUT = -900.0, -350.0, 650.0  # measured section (front bumper)

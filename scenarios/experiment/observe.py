@@ -3,16 +3,15 @@ vehicles per logical lane (SPEC §1 coordinates)."""
 
 from __future__ import annotations
 
-from typing import Any
+from scenarios.replay_sumo import LANE, POS, SPEED, Results
 
-# libsumo variable ids (tc.VAR_SPEED, VAR_LANE_ID, VAR_LANEPOSITION, VAR_FUELCONSUMPTION):
-# the ids, not the ``traci.constants`` module, so nothing here imports SUMO.
-SPEED, LANE, POS, FUEL = 0x40, 0x51, 0x56, 0x65
-SUBSCRIBED = (LANE, POS, SPEED, FUEL)
+# libsumo's VAR_FUELCONSUMPTION beside the replay's variables (the id, not the constants
+# module: importing libsumo here would repoint SUMO_HOME, see ``replay_sumo``).
+FUEL = 0x65
+VARIABLES = (LANE, POS, SPEED, FUEL)  # what the experiment subscribes for every vehicle
 
-Results = dict[str, dict[int, Any]]  # vehicle id -> subscribed variable -> value
 LaneMap = dict[str, tuple[int, float]]  # SUMO lane id -> (logical lane index, x offset)
-Rows = list[list[tuple[float, str]]]  # per logical lane (ramp, outer, inner): (x, id) sorted by x
+LaneRows = list[list[tuple[float, str]]]  # per logical lane (ramp, outer, inner): (x, id) sorted by x
 
 
 def position(res: Results, lane_map: LaneMap, vid: str) -> tuple[int, float]:
@@ -22,10 +21,10 @@ def position(res: Results, lane_map: LaneMap, vid: str) -> tuple[int, float]:
     return li, r[POS] + off
 
 
-def lanes(res: Results, lane_map: LaneMap) -> Rows:
+def lanes(res: Results, lane_map: LaneMap) -> LaneRows:
     """Vehicles per logical lane (ramp, outer, inner), sorted by x (ties by id: the
     order is deterministic)."""
-    rows: Rows = [[], [], []]
+    rows: LaneRows = [[], [], []]
     for vid, r in res.items():
         li, off = lane_map[r[LANE]]
         rows[li].append((r[POS] + off, vid))

@@ -20,7 +20,7 @@ from scenarios.experiment.measure import (
     summary,
     tripinfo,
 )
-from scenarios.experiment.observe import SUBSCRIBED
+from scenarios.experiment.observe import VARIABLES
 from scenarios.network import Geometry, build_network, geometry
 from scenarios.replay import sumo_options
 from scenarios.traffic import Demand, demand_xml, departures
@@ -118,7 +118,7 @@ def simulate(
         step()
         sim_time += time.perf_counter() - s0
         for vid in departed():
-            subscribe(vid, SUBSCRIBED)
+            subscribe(vid, VARIABLES)
             if ctl is not None:
                 ctl.departed(veh_api, vid)
         for vid in arrived():

@@ -1,6 +1,6 @@
 """The proved runtime shield (``strategies.shield``, SPEC §7) on the experiment's SUMO states.
 
-Pure: reads the last step's observations (``observe.Rows`` and the speeds), commands nothing.
+Pure: reads the last step's observations (``observe.LaneRows`` and the speeds), commands nothing.
 The driver (``scenarios.experiment.driver``) applies its answers:
 
 * ``command``: a vehicle under a plan (or braking under the shield) against every vehicle
@@ -25,7 +25,8 @@ from __future__ import annotations
 from bisect import bisect_left
 from dataclasses import dataclass
 
-from scenarios.experiment.observe import SPEED, Results, Rows
+from scenarios.experiment.observe import LaneRows
+from scenarios.replay_sumo import SPEED, Results
 from strategies.arith import FLOAT
 from strategies.params import Params
 from strategies.shield import command_lane, inv, reach_gap, safe_step
@@ -58,7 +59,7 @@ class Shield:
         self.l_max = max(self.length.values())
         self.far = max(float(reach_gap(FLOAT, P, k, float(P.v_max))) for k in P.types)
 
-    def ahead(self, rows: Rows, res: Results, li: int, x_f: float, vid: str,
+    def ahead(self, rows: LaneRows, res: Results, li: int, x_f: float, vid: str,
               moves: tuple[Move, ...] = ()) -> Ahead:
         """Every vehicle ahead of ``vid`` (front at ``x_f``) in lane ``li`` within reach,
         and every mover into ``li`` ahead of it (it enters during the step)."""
@@ -91,7 +92,7 @@ class Shield:
         ft = self.vtypes[vid]
         return all(inv(FLOAT, self.P, ft, lt, g, v_f, vl) for lt, g, vl in ahead)
 
-    def change_block(self, rows: Rows, res: Results, m: Move, a_m: float, under: set[str]) -> str | None:
+    def change_block(self, rows: LaneRows, res: Results, m: Move, a_m: float, under: set[str]) -> str | None:
         """None if the planned change ``m`` (its mover holding ``a_m`` for the step) may be
         made; else the reason it is not (module docstring)."""
         P, row = self.P, rows[m.to]
@@ -115,7 +116,7 @@ class Shield:
                     return "lane_change.follower"
         return None
 
-    def entry_ok(self, rows: Rows, res: Results, li: int, vid: str, x: float, v: float,
+    def entry_ok(self, rows: LaneRows, res: Results, li: int, vid: str, x: float, v: float,
                  under: set[str]) -> bool:
         """Every vehicle behind ``vid`` (at x, speed v) in lane ``li`` that is under a plan
         or the shield is in Inv behind it."""
