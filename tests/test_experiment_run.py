@@ -33,8 +33,9 @@ def test_the_shield_intervenes_and_is_counted(runs: tuple[dict[str, Any], dict[s
     assert a["collisions"] == []
     assert list(c["shield"]) == list(SHIELD_REASONS)
     assert c["shield"]["monitor"] >= 1 and c["handed_back"] >= 1 and c["shield_brake_steps"] >= 1
-    # Every hand-back has a reason; release_held is a release, not a hand-back.
-    assert c["handed_back"] == sum(v for k, v in c["shield"].items() if k != "release_held")
+    # Every hand-back has at least one reason (one per vehicle that triggered it);
+    # release_held is a release, not a hand-back.
+    assert c["handed_back"] <= sum(v for k, v in c["shield"].items() if k != "release_held")
     assert c["adopted"] >= 2 and c["merged_plan"] >= 1  # plans still merge ramp vehicles
     assert c["max_divergence_m"] < 0.05  # SUMO executed the plans it was not told to leave
     n_ramp = c["merged_plan"] + c["merged_gap"] + c["merged_free"]

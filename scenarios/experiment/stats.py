@@ -42,7 +42,7 @@ class ControlStats:
     gap_accepts: int = 0  # fallback merges into a gap that is already safe
     gap_refused_entry: int = 0  # gaps gap acceptance left: a vehicle behind under the shield not in Inv
     forced_releases: int = 0  # waiting R at rest for STUCK_RELEASE s, released to LC2013
-    handed_back: int = 0  # plans the shield handed back (any reason of ``shield``)
+    handed_back: int = 0  # plans the shield handed back (``shield`` counts per vehicle, so ≥ this)
     shield_brake_steps: int = 0  # vehicle-steps braked at b_f by the shield
     lane_failures: int = 0
     merged_plan: int = 0  # ramp vehicles that entered the outer lane by a plan
