@@ -64,6 +64,10 @@ class Preemptive:
     def where(self, res: Results, vid: str) -> tuple[int, float]:
         return position(res, self.lane_map, vid)
 
+    def where_speed(self, res: Results, vid: str) -> tuple[float, float]:
+        """(x, v) of ``vid``."""
+        return self.where(res, vid)[1], res[vid][SPEED]
+
     def clamp_accel(self, vid: str, a: float) -> float:
         """Into [−b, A] of ``vid``'s type: a plan's per-step samples can leave it by rounding."""
         vt = self.vtypes[vid]
@@ -123,12 +127,16 @@ class Preemptive:
                 st.intervene(why)
                 back[id(self.owner[vid])] = self.owner[vid]
         mine = {m.vid: m for m in moves}
+        # Gap acceptance's merges of this step enter the outer lane too: the planned
+        # vehicles behind were in Inv with them (``gap_accept``), and monitor them from now.
+        entering = (*moves, *(Move(vid, self.vtypes[vid], *self.where_speed(res, vid), 1)
+                              for vid, how in self.merging.items() if how == "gap?" and vid in res))
         commands: dict[str, float] = {}
         for vid, (v_next, a) in planned.items():
             if id(self.owner[vid]) in back:
                 continue
             li, x = self.where(res, vid)
-            ahead = sh.ahead(rows, res, li, x, vid, tuple(moves))
+            ahead = sh.ahead(rows, res, li, x, vid, entering)
             if vid in mine:  # for the step of its change it is in both lanes
                 ahead += sh.ahead(rows, res, mine[vid].to, x, vid)
             a_sh, why = sh.command(vid, res[vid][SPEED], ahead, a)
