@@ -157,12 +157,6 @@ def ask(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Lan
     if cands is not None and not cands:
         st.no_candidate += 1
         first_reason = "no moving mainline vehicle" if state.outer else "no mainline vehicle"
-    v_min, a_R = float(P.v_min), float(P.types[state.R.vtype].accel)
-    if cands and v_R < v_min and (max(x_R, 0.0) + (v_min * v_min - v_R * v_R) / (2 * a_R)
-                                  + v_min * ctl.dt > float(P.L_b)):
-        # Every case merges R at v_merge >= v_min (Eq 15) after accelerating at most at
-        # its maximum: from here it cannot do so before the lane end, whatever p is.
-        cands, first_reason = [], "lane.end: v_min out of reach before L_b"
     for n_cand, p in enumerate(cands or ()):
         if n_cand >= MAX_CANDIDATES:
             st.candidate_cap += 1
