@@ -97,10 +97,15 @@ def draw(rng: random.Random, family: str) -> list[ScenarioVehicle]:
     return out
 
 
+def plain(v: ScenarioVehicle) -> dict:
+    """A vehicle as the format writes it (the corpus scripts no vehicle)."""
+    return {"id": v.id, "type": v.type, "lane": v.lane, "x": v.x, "v": v.v}
+
+
 def to_scenario(name: str, vehicles: list[ScenarioVehicle], description: str = "",
                 expect: dict[str, str] | None = None) -> Scenario | None:
     doc = {"format": "mergeproof.scenario/1", "name": name, "description": description, "horizon": HORIZON,
-           "target": "R", "vehicles": [v.__dict__ for v in vehicles], "expect": expect or {}}
+           "target": "R", "vehicles": [plain(v) for v in vehicles], "expect": expect or {}}
     try:
         return validate(doc, name)
     except Exception:
@@ -270,7 +275,7 @@ def main() -> int:
                       f"div={res['reference']['plan_divergence_m']} paper={res['paper']['verdict']} "
                       f"none={res['none']['verdict']}", flush=True)
                 if res["reference"]["verdict"] != "safe":
-                    print(f"    NOT SAFE (reference): {json.dumps([v.__dict__ for v in scn.vehicles])}")
+                    print(f"    NOT SAFE (reference): {json.dumps([plain(v) for v in scn.vehicles])}")
                 if not ok:
                     continue
                 chosen[name] = (scn, ref, pap, res)
