@@ -186,34 +186,32 @@ class Shield:
     def _entry_ok(self, tr: Track, k: int, view: _View, tracks: dict[str, Track], due: list[Track]) -> bool:
         """Whether ``tr``'s lane change, due in this step, may be made.
 
-        SUMO makes a lane change after the step's move: the mover is in the target lane
-        from the boundary k on, so each pair it forms there first exists at k, where its
-        follower chooses its next command — the docstring's entry at a step boundary.
-        Read at k − 1, the state at k is predicted: a planned vehicle by its command for
-        the step (``step_state``, the physical motion); a vehicle ahead of the mover at the
-        corner of its box, braking at b_l (Inv and Safe_ρ grow with the leader's x and v,
-        so that corner is the worst, as in the proof); the unplanned vehicle right behind
-        the mover at its A (the worst for a follower).  At k then: the mover in Safe_ρ of
-        its next planned command against every vehicle ahead in the target lane (so the
-        monitor will not brake it at once); every planned vehicle behind it there in Inv
-        behind it (the shield checks it from k on); the unplanned vehicle right behind it
-        in Safe_ρ of its A, with its own type's parameters (the braking model's responsible
-        driver may do anything in [−b, A] before it reacts, and Safe_ρ grows with the
-        command, so A covers every choice; vehicles farther back follow that one).  Other
-        movers due into the same lane count as already there (their own checks see this one).
+        SUMO makes a lane change after the step's move, so each pair the mover forms
+        first exists at the boundary k.  The shield docstring's mid-step entry: read at
+        k − 1, with the commands of the step fixed, a pair whose follower satisfies
+        Safe_ρ of its command now holds Inv at every instant of the step and at k,
+        whatever the leader does (part a of the proof) — as if the pair already existed.
+        So, at k − 1, in the target lane: the mover in Safe_ρ of its command against every
+        vehicle ahead of it; every planned vehicle behind it in Inv at k (both commands
+        known, so predicted exactly by ``step_state``); the unplanned vehicle right behind
+        it in Safe_ρ of its A, with its own type's parameters (the braking model's
+        responsible driver may do anything in [−b, A] in the step, and Safe_ρ grows with
+        the command, so A covers every choice; vehicles farther back follow that one).
+        From k on the shield watches the new pairs like any other.  Other movers due
+        into the same lane count as already there (their own checks see this one).
         """
         P, vtypes, lengths, res = self.P, self.vtypes, self.lengths, view.res
         c_type = vtypes[tr.id]
         v0 = res[tr.id][SPEED]
-        x_c, v_c = self._next(view.x(tr.id), v0, self.accel_of(tr, k, v0))
-        a_next = self.accel_of(tr, min(k + 1, tr.k0 + len(tr.pv) - 1), v_c)
+        a_c = self.accel_of(tr, k, v0)
+        x_now = view.x(tr.id)
+        x_c, v_c = self._next(x_now, v0, a_c)
         others = [(view.x(o.id), o.id) for o in due if o is not tr and o.li_to == tr.li_to]
         lane = sorted([*view.rows[tr.li_to], *others])
-        x_now = view.x(tr.id)
         behind = [(x, vid) for x, vid in lane if x <= x_now]
         for x, vid in lane[len(behind):]:
-            x_l, v_l = self._next(x, res[vid][SPEED], -self.decel[vtypes[vid]])
-            if not safe_step(FLOAT, P, c_type, vtypes[vid], x_l - lengths[vid] - x_c, v_c, v_l, a_next):
+            g = x - lengths[vid] - x_now
+            if not safe_step(FLOAT, P, c_type, vtypes[vid], g, v0, res[vid][SPEED], a_c):
                 return False
         for j, (x, vid) in enumerate(reversed(behind)):
             f_type, v = vtypes[vid], res[vid][SPEED]
@@ -221,9 +219,8 @@ class Shield:
                 x_f, v_f = self._next(x, v, self.accel_of(tracks[vid], k, v))
                 ok = inv(FLOAT, P, f_type, c_type, x_c - lengths[tr.id] - x_f, v_f, v_c)
             elif j == 0:
-                a_u = self.accel[f_type]
-                x_f, v_f = self._next(x, v, a_u)
-                ok = safe_step(FLOAT, P, f_type, c_type, x_c - lengths[tr.id] - x_f, v_f, v_c, a_u)
+                g = x_now - lengths[tr.id] - x
+                ok = safe_step(FLOAT, P, f_type, c_type, g, v, v0, self.accel[f_type])
             else:
                 continue  # an unplanned vehicle farther back has the one in between as its leader
             if not ok:
