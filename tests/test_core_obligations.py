@@ -26,7 +26,7 @@ from strategies.safety import conditions as plan_check
 from strategies.state import Neighbourhood, Vehicle
 from verify.core.domain import shapes, symbolic_state
 from verify.core.obligations import checks, everyone
-from verify.core.recheck import neighbourhood
+from verify.core.recheck import neighbourhood, room_instants
 
 AR = ExactArith()
 P = DEFAULT
@@ -59,19 +59,26 @@ def nb_of(R: Vehicle, p: Vehicle, pm1: Vehicle | None = None, qp1: Vehicle | Non
     return Neighbourhood(R, p, pm1, None, None, qp1)
 
 
-def broken(plan: Plan, nb: Neighbourhood) -> set[tuple[str, str]]:
-    """(obligation, detail) of every check the plan breaks, exactly; a timed check at
-    its interval's start and at the closed-form worst instant of either order."""
+def broken(plan: Plan, nb: Neighbourhood, traffic: str = "constant") -> set[tuple[str, str]]:
+    """(obligation, detail) of every check of one traffic model (untimed ones count as
+    ``constant``) the plan breaks, exactly; a timed check at its interval's start and at
+    the closed-form worst instants of either order (of the gap, or of Room_ρ)."""
     vs = {v.id: v for v in everyone(AR, plan, nb)[0]}
     out = set()
     for c in checks(AR, P, plan, nb, n(30)):
+        if c.traffic != traffic:
+            continue
         if c.interval is None:
             ts = [None]
         else:
             lo, hi = c.interval
             a, b = (vs[i] for i in c.pair)
-            ts = [lo] + [min_gap(AR, x.traj, y.traj, n(P.types[x.vtype].length), lo, hi)[1]
-                         for x, y in ((a, b), (b, a))]
+            L = {v.id: n(P.types[v.vtype].length) for v in (a, b)}
+            if traffic == "braking":
+                ts = [lo] + [t for x, y in ((a, b), (b, a))
+                             for t in room_instants(AR, P, x, y, L[x.id], lo, hi)]
+            else:
+                ts = [lo] + [min_gap(AR, x.traj, y.traj, L[x.id], lo, hi)[1] for x, y in ((a, b), (b, a))]
         if not all(c.holds(AR, t) for t in ts):
             out.add((c.obligation, c.detail))
     return out
@@ -88,6 +95,14 @@ def test_checks_catch_gap_merge() -> None:
     assert broken(*gap_merge_case("9.24")) == set()  # 9.24 - 7 = 2.24 >= S_safe
     # 7.24 m: 0.24 behind a 7 m truck (2.24 if it were 5 m long)
     assert broken(*gap_merge_case("7.24")) == {("gap.merge", "R~p"), ("gap.continuous", "outer:R~p")}
+
+
+def test_braking_checks_catch_a_merge_without_room() -> None:
+    """2.24 m behind a truck at 20 m/s keeps S_safe, not Room_ρ of a CAV (S_safe + about
+    4.4 m): the braking model's gap.merge and gap.continuous say no; 13 m of gap passes."""
+    assert broken(*gap_merge_case("9.24"), "braking") == {("gap.merge", "outer:R~p"),
+                                                          ("gap.continuous", "outer:R~p")}
+    assert broken(*gap_merge_case("20"), "braking") == set()
 
 
 def gap_lane_change_case(behind: str) -> tuple[Plan, Neighbourhood]:
@@ -117,7 +132,8 @@ def test_checks_catch_gap_continuous() -> None:
     assert broken(*gap_continuous_case("32.76")) == set()
     plan, nb = gap_continuous_case("34.76")  # 8.24 m at t = 0, 0.24 m at t = 4
     assert broken(plan, nb) == {("gap.continuous", "outer:p~pm1")}
-    (chk,) = [c for c in checks(AR, P, plan, nb, n(30)) if c.detail == "outer:p~pm1"]
+    (chk,) = [c for c in checks(AR, P, plan, nb, n(30))
+              if c.detail == "outer:p~pm1" and c.traffic == "constant"]
     assert chk.holds(AR, n(0)) and not chk.holds(AR, n(4))  # only continuous time sees it
 
 
