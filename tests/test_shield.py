@@ -275,3 +275,18 @@ def test_rooms_hold_checks_every_piece_pair() -> None:
     for extra, want in ((F(0), True), (F(-1, 100), False)):
         lead = Trajectory(n(x4 - 24 * 4 + need + extra + L), n(24), ((n(0), n(0)),))
         assert sh.rooms_hold(EX, P, lead, follow, n(L), n(0), None, "CAT", "CAV") is want
+
+
+def test_reach_gap_is_proved_and_a_weaker_one_is_refuted() -> None:
+    """The experiment's far-vehicle filter (``shield.reach_gap``) is proved for every type
+    pair; without its acceleration terms it is not, and the model is confirmed exactly."""
+    from verify.core.reach import prove_reach
+
+    assert [e["status"] for e in prove_reach(P)] == ["proved"] * 4
+
+    def weak(ar, P_, f_type, v_f):  # noqa: ANN001, ANN202 - the signature of reach_gap
+        return ar.num(P_.S_safe) + v_f * ar.num(P_.step) + v_f * v_f * ar.num(F(1, 8))
+
+    got = prove_reach(P, weak)
+    assert "counterexample" in [e["status"] for e in got]
+    assert all(e["values"] is not None for e in got if e["status"] == "counterexample")

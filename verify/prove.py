@@ -29,6 +29,7 @@ from .core.engine import (
     state_names,
 )
 from .core.obligations import TRAFFIC
+from .core.reach import prove_reach
 from .core.shield import prove_shield
 from .core.symbolic import PathResult
 from .counterexample import scenario, size
@@ -188,7 +189,8 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
         report["lemmas"] = pair.prove_all(P)
     if controller == "reference" and obligation in (None, "shield") and not case:
         # The braking model's runtime shield: one entry per (part, type pair), no path.
-        sh = [{**e, "path": [], "instances": 1, "counterexample": None} for e in prove_shield(P)]
+        sh = [{**e, "path": [], "instances": 1, "counterexample": None}
+              for e in prove_shield(P) + prove_reach(P)]
         report["obligations"] += sh
         for k in RANK:
             report["summary"][k] += sum(1 for e in sh if e["status"] == k)

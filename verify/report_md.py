@@ -46,7 +46,8 @@ def _lemmas(proof: dict) -> list[str]:
         return []
     ok = sum(1 for e in lem if e["status"] == "proved")
     out = [f"### pair and room lemmas: {ok} of {len(lem)} parts proved", "",
-           "What carries a plan's checks to whole states and to every instant (README, \"Whole states\").", ""]
+           "What carries a plan's checks to whole states and to every instant "
+           "(README, \"Whole states\").", ""]
     out += [f"- `{e['id']}` {e['detail']}: {e['status']}" for e in lem if e["status"] != "proved"]
     return out + [""]
 
