@@ -210,9 +210,9 @@ def test_whole_state_check_refuses_a_plan_that_collides_blind(rp: Replayer) -> N
     the slower truck ahead of it is in no neighbourhood.  Followed blind p runs into it.
     The whole-state check (``safety.traffic_conditions``) refuses that plan, so ``plan()``
     never adopts it (before the check, Ref-12's runtime rule handed it back)."""
-    scn = scenario("blind", [veh("q", "inner", -26.0, 17.0), veh("pm1", "outer", -7.0, 17.0, "CAT"),
-                             veh("p", "outer", -27.0, 27.0), veh("pp1", "outer", -109.0, 24.0, "CAT"),
-                             veh("R", "ramp", -22.0, 11.0, "CAT")], horizon=40.0, target="R")
+    scn = scenario("blind", [veh("pm1", "outer", -94.6, 15.0, "CAT"), veh("p", "outer", -107.6, 25.4),
+                             veh("pp1", "outer", -169.8, 18.7, "CAT"), veh("R", "ramp", -141.7, 9.2, "CAT")],
+                   horizon=40.0, target="R")
     local = _reference_plan(scn, neighbourhood_only=True)
     assert local.path == ("catcat.ramp_adjust",)
     blind = rp.run(scn, "reference", plan_override=local)

@@ -32,13 +32,13 @@ SHAPES = [shapes()[0], shapes()[1]]  # paper: R a CAV, p a CAV, without / with p
 
 #: Four requirements no shape meets two of: the lane-change cases and gap.no_leader
 #: need R a CAT, p a CAV and no p-1; gap.both and ramp.adjust need p-1 and p+1;
-#: cav.ramp_adjust needs R a CAV; catcat.ramp_adjust R and p CATs.  So four shapes at
-#: least, and these four (the fastest such set, about 5 s) take every case:
+#: cav.ramp_adjust needs R a CAV; catcat.ramp_adjust R and p CATs.  These take every case:
 #: 12 R=CAT p=CAV q q+1 (lc.*, adjust.p, gap.no_leader, gap.lane_change),
-#: 31 R=CAT p=CAV p-1=CAV p+1=CAT q (gap.ok/lead_accel/follow_decel/both, ramp.*),
-#: 54 R=CAV p=CAT p-1=CAT (cav.ramp_adjust), 57 R=CAT p=CAT p-1=CAV (catcat.ramp_adjust);
-#: fallback on every one.
-COVER = [shapes()[i] for i in (12, 31, 54, 57)]
+#: 31 R=CAT p=CAV p-1=CAV p+1=CAT q (gap.ok/lead_accel/follow_decel, ramp.*),
+#: 25 R=CAT p=CAV p-1=CAV p+1=CAV (gap.both: with Room_ρ spacings (Ref-14) no state of 31
+#: that plan() hands to p takes it), 54 R=CAV p=CAT p-1=CAT (cav.ramp_adjust),
+#: 57 R=CAT p=CAT p-1=CAV (catcat.ramp_adjust); fallback on every one.
+COVER = [shapes()[i] for i in (12, 25, 31, 54, 57)]
 REFERENCE_CASES = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader",
                    "gap.lead_accel", "gap.follow_decel", "gap.both", "adjust.p", "ramp.adjust",
                    "ramp.follow_decel", "catcat.ramp_adjust", "cav.ramp_adjust", "fallback")
