@@ -11,6 +11,7 @@ import pytest
 from scenarios.replay import Replayer
 from scenarios.scenario import Scenario, validate
 from strategies.domain import in_domain
+from strategies.params import DEFAULT
 from strategies.state import MergeState
 
 pytestmark = pytest.mark.sumo
@@ -19,13 +20,13 @@ CORPUS = Path(__file__).resolve().parents[1] / "scenarios" / "corpus"
 
 
 def braking_leader() -> Scenario:
-    """lc-direct-gap-lead-accel with p's leader pm1 (in no plan) braking at -4.5 m/s² for
-    4 s from t = 1 s: an assumption of the proofs (traffic outside the plan keeps its
-    speed) fails, written down as a script."""
+    """lc-direct-gap-lead-accel with p's leader pm1 (in no plan) braking at its full decel
+    for 4 s from t = 1 s: the constant model's assumption (traffic outside the plan keeps
+    its speed) fails, written down as a script (the braking model allows it)."""
     doc = json.loads((CORPUS / "lc-direct-gap-lead-accel.json").read_text())
     for v in doc["vehicles"]:
         if v["id"] == "pm1":
-            v["actions"] = [{"t": 1.0, "accel": -4.5, "for": 4.0}]
+            v["actions"] = [{"t": 1.0, "accel": -float(DEFAULT.types[v["type"]].decel), "for": 4.0}]
     return validate(doc, "<braking-leader>")
 
 
@@ -56,18 +57,20 @@ def test_shield_intervention_on_a_scripted_braking_leader(
 ) -> None:
     scn = braking_leader()
     res, states = run_spied(rp, scn, "reference", monkeypatch)
-    # The shield's monitor fires once, in the state at 3.4 s: p's planned command no longer
-    # keeps Safe_ρ behind the braking pm1; p brakes at b_f, the plan is handed back.
-    assert res["shield"] == [{"t": 3.4, "vehicle": "p", "reason": "monitor"}]
+    # The shield's monitor fires once, in the state at 1.7 s: the plan's room (Ref-14)
+    # absorbs pm1's braking for 0.7 s, then p's planned command no longer keeps Safe_ρ
+    # behind it; p brakes at b_f, the plan is handed back.
+    assert res["shield"] == [{"t": 1.7, "vehicle": "p", "reason": "monitor"}]
     decisions = res["decisions"]
     first = {"t": 0.0, "vehicle": "R", "path": ["lc.direct", "gap.lead_accel"], "in_domain": True}
     assert decisions[0] == first
     # R is asked again one second after the hand-back, then every second while it falls back.
-    assert decisions[1]["t"] == pytest.approx(3.4 + 1.0) and decisions[1]["path"] == ["fallback"]
+    assert decisions[1]["t"] == pytest.approx(1.7 + 1.0) and decisions[1]["path"] == ["fallback"]
     assert [d["t"] for d in decisions] == sorted({d["t"] for d in decisions})
     assert all(d["vehicle"] == "R" for d in decisions)
     # The result's path ends in the last decision (identical consecutive ones named once).
-    assert res["path"][-len(decisions[-1]["path"]):] == decisions[-1]["path"]
+    last = decisions[-1]["path"]  # empty when no mainline vehicle is left to cooperate with
+    assert not last or res["path"][-len(last):] == last
     # in_domain is strategies.domain.in_domain of the very state handed to the controller.
     assert len(states) == len(decisions)
     assert [d["in_domain"] for d in decisions] == [in_domain(s, scn.world()) for s in states]
@@ -80,7 +83,7 @@ def test_shield_intervention_on_a_scripted_braking_leader(
 def test_paper_follows_blind_and_collides(rp: Replayer) -> None:
     res = rp.run(braking_leader(), "paper")
     assert res["shield"] == []
-    only = {"t": 0.0, "vehicle": "R", "path": ["lc.direct", "gap.ok"], "in_domain": True}
+    only = {"t": 0.0, "vehicle": "R", "path": ["ramp.adjust"], "in_domain": True}
     assert res["decisions"] == [only]
     assert {"collider": "p", "victim": "pm1"}.items() <= res["collisions"][0].items()
 
