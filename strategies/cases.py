@@ -20,7 +20,7 @@ from .arith import Arith, Bool, Num
 from .kinematics import Trajectory
 from .params import Params
 from .plan import Plan, VehiclePlan
-from .state import Neighbourhood, Vehicle, ramp_arrival, t_normal
+from .state import Neighbourhood, Vehicle, ramp_arrival, reaches, t_normal
 
 #: SPEC §2 case ids, in the order reports list them (``gap.accept`` is not built yet).
 CASE_IDS = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader", "gap.lead_accel",
@@ -105,6 +105,7 @@ def plan_for(x: Ctx, nb: Neighbourhood) -> Plan:
 
     Raises ``Infeasible`` (``reference`` only) with ``x.path`` holding the path so far.
     """
+    x.require(reaches(x.ar, nb.R), "R reaches the acceleration lane")  # Ref-14: Eq (19) at v_0 = 0
     if nb.R.vtype == "CAV":
         return ramp_adjust(x, nb, "cav.ramp_adjust")
     if nb.p.vtype == "CAT":
@@ -139,6 +140,7 @@ def lane_change(x: Ctx, nb: Neighbourhood) -> Plan:
     zero = x.c(0)
     S_p = -p.x  # p's distance to the start of the acceleration lane
     x.require(ar.lt(zero, S_p), "p upstream of the acceleration lane")
+    x.require(ar.lt(zero, p.v), "p moving")  # Ref-14: Eq (3) at v_p = 0
     t_latest = ar.div(S_p, p.v, "(3)")  # 0 < t <= S_p / v_p, Eq (3) and (5)
     if case == "lc.direct" and not x.sound:
         t_lc = zero  # 1): p "directly changes lanes"

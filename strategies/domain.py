@@ -20,18 +20,19 @@ from .state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
 class Domain:
     """Ranges of the state at the decision instant (SI units; SPEC §1 coordinates).
 
-    Defaults are the paper's ranges: mainline speeds 60–100 km/h (§3.1, §3.2.2), ramp
-    speeds from 1 m/s up to v_ramp, R on the ramp or already on the acceleration lane (from where it
-    can still stop before L_b), mainline
-    vehicles across the control zone and the acceleration lane, every initial same-lane
-    gap ≥ S_safe and recoverable by braking at Table 1 decel.  ``post_merge`` is how long after
-    t_merge ``gap.continuous`` looks: as long as the plan holds its vehicles.
+    SPEC §3 "every decision that runs": R anywhere on the ramp (from its start,
+    ``Params.ramp_start``) or the acceleration lane, from where it can still stop before
+    L_b at its decel, at any speed in [0, v_max], at rest included; mainline vehicles
+    across the control zone and the acceleration lane at any speed in [0, v_max], at rest
+    included; every initial same-lane gap ≥ S_safe and recoverable by braking at Table 1
+    decel.  ``post_merge`` is how long after t_merge ``gap.continuous`` looks: as long
+    as the plan holds its vehicles.
     """
 
-    R_x: tuple[F, F] = (F(-390), DEFAULT.L_b)
-    R_v: tuple[F, F] = (F(1), DEFAULT.v_ramp)
+    R_x: tuple[F, F] = (DEFAULT.ramp_start, DEFAULT.L_b)
+    R_v: tuple[F, F] = (F(0), DEFAULT.v_max)
     main_x: tuple[F, F] = (F(-700), F(300))
-    main_v: tuple[F, F] = (DEFAULT.v_min, DEFAULT.v_max)
+    main_v: tuple[F, F] = (F(0), DEFAULT.v_max)
     post_merge: F = DEFAULT.plan_hold  # as long as the plan holds its vehicles
 
     def describe(self, P: Params = DEFAULT) -> dict:
@@ -39,6 +40,12 @@ class Domain:
         d["initial_gaps"] = (f">= S_safe = {float(P.S_safe)} m in every lane (bumper to bumper), and a "
                              "follower closing in can keep S_safe braking at its decel (Table 1): "
                              "gap - S_safe >= (v_f - v_l)^2 / (2 decel_f)")
+        rx, rv, mx, mv = ([float(a) for a in r] for r in (self.R_x, self.R_v, self.main_x, self.main_v))
+        d["ranges"] = (f"R: x in [{rx[0]}, {rx[1]}] m (the whole ramp from its start to L_b), v in "
+                       f"[{rv[0]}, {rv[1]:.3f}] m/s, at rest included; mainline: x in [{mx[0]}, {mx[1]}] m, "
+                       f"v in [{mv[0]}, {mv[1]:.3f}] m/s, at rest included. Where no case has a plan (R at "
+                       "rest upstream of the acceleration lane, a p at rest asked to change lanes: "
+                       "DEVIATIONS Ref-14) reference falls back")
         d["R_stops"] = "R can stop before L_b at its decel: x_R + v_R^2 / (2 decel_R) <= L_b"
         d["inner_lane"] = "CAV only"
         d["vehicles"] = ("R; p with p-1, p+1 (outer) and q, q+1 (inner) each present or absent; every type; "

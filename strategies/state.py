@@ -45,10 +45,18 @@ class Neighbourhood:
 
 
 def t_normal(ar: Arith, R: Vehicle) -> Num:
-    """t_r^normal of Eq (19): |x_R| / v_0 while R is upstream of the acceleration lane, else 0."""
+    """t_r^normal of Eq (19): |x_R| / v_0 while R is upstream of the acceleration lane, else 0.
+    Undefined for R at rest upstream (``reaches``: reference does not plan then, Ref-14)."""
     if ar.decide(ar.lt(R.x, ar.num(0)), "R.upstream"):
         return ar.div(-R.x, R.v, "(19)")
     return ar.num(0)
+
+
+def reaches(ar: Arith, R: Vehicle) -> Bool:
+    """R's nominal run (§3.2.1) reaches the acceleration lane: R is on it already, or
+    moving (v_0 > 0) — where t_r^normal of Eq (19) is defined."""
+    zero = ar.num(0)
+    return ar.or_(ar.le(zero, R.x), ar.lt(zero, R.v))
 
 
 def ramp_arrival(ar: Arith, P: Params, R: Vehicle, v_target: Num) -> tuple[Num, Num, Num]:
@@ -63,27 +71,45 @@ def ramp_arrival(ar: Arith, P: Params, R: Vehicle, v_target: Num) -> tuple[Num, 
     return t_n, t_n + t_accel, x_merge
 
 
+def scored(ar: Arith, R: Vehicle, veh: Vehicle) -> Bool:
+    """Does §3.2.1 score ``veh``: R's nominal run reaches the acceleration lane and
+    ``veh`` moves (its arrival time at its own speed is defined)?"""
+    return ar.and_(reaches(ar, R), ar.lt(ar.num(0), veh.v))
+
+
 def arrival_offset(ar: Arith, P: Params, R: Vehicle, veh: Vehicle) -> Num:
     """§3.2.1: t_r − t_m, R's arrival at its preset merging point minus the time ``veh``
-    reaches that point at its original speed."""
-    _, t_r, x_m = ramp_arrival(ar, P, R, veh.v)
-    return t_r - ar.div(x_m - veh.x, veh.v, "§3.2.1")
+    reaches that point at its original speed.  Where ``scored`` fails the value is
+    arbitrary but defined (the divisors are replaced by 1, branch-free), so that it can
+    stand in a condition over any arithmetic; ``candidates`` does not use it there."""
+    one = ar.num(1)
+    ok = scored(ar, R, veh)
+    R1 = Vehicle(R.id, R.vtype, R.lane, R.x, ar.ite(ok, R.v, one))
+    _, t_r, x_m = ramp_arrival(ar, P, R1, veh.v)
+    return t_r - ar.div(x_m - veh.x, ar.ite(ok, veh.v, one), "§3.2.1")
 
 
 def candidates(ar: Arith, P: Params, state: MergeState) -> list[Vehicle]:
     """Outer-lane vehicles ordered by §3.2.1: smallest |t_r − t_m| first (ties: the
-    vehicle further ahead, then the id)."""
-    scored = [(abs(float(arrival_offset(ar, P, state.R, veh))), -float(veh.x), veh.id, veh)
-              for veh in state.outer]
-    scored.sort(key=lambda s: s[:3])
-    return [s[3] for s in scored]
+    vehicle further ahead, then the id).  A vehicle ``scored`` fails for (at rest, or
+    every vehicle when R rests upstream of the acceleration lane) has no arrival time:
+    it comes after every scored one (Ref-14)."""
+    def score(veh: Vehicle) -> float:
+        if not ar.decide(scored(ar, state.R, veh), "§3.2.1.scored"):
+            return float("inf")
+        return abs(float(arrival_offset(ar, P, state.R, veh)))
+
+    ranked = [(score(veh), -float(veh.x), veh.id, veh) for veh in state.outer]
+    ranked.sort(key=lambda s: s[:3])
+    return [s[3] for s in ranked]
 
 
 def first_candidate(ar: Arith, P: Params, R: Vehicle, p: Vehicle, others: list[Vehicle]) -> Bool:
     """§3.2.1 puts p strictly before every vehicle of ``others`` (``candidates``' order,
     as a condition: the search for states that ``plan`` really hands to p)."""
     d = arrival_offset(ar, P, R, p)
-    return ar.and_(*[ar.lt(d * d, e * e) for e in (arrival_offset(ar, P, R, w) for w in others)])
+    return ar.and_(scored(ar, R, p), *[ar.or_(ar.not_(scored(ar, R, w)), ar.lt(d * d, e * e))
+                                       for w, e in ((w, arrival_offset(ar, P, R, w)) for w in others)])
 
 
 def neighbourhood(state: MergeState, p: Vehicle) -> Neighbourhood:
