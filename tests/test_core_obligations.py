@@ -184,10 +184,11 @@ def test_plan_check_rejects_a_violated_pair() -> None:
 
 
 #: The documented ranges (``strategies.domain.Domain``, printed in every proof report):
-#: R on the ramp from -390 m to -1 m at 10 m/s to v_ramp; mainline vehicles from -700 m
-#: to 300 m at v_min to v_max.  A domain may grow; these edges must stay inside.
-EDGES = {"R.x": (F(-390), F(150)), "R.v": (F(1), P.v_ramp), "p.x": (F(-700), F(300)),
-         "p.v": (P.v_min, P.v_max)}
+#: R on the whole ramp from its start (-400 m) to L_b at 0 to v_max, R at rest included;
+#: mainline vehicles from -700 m to 300 m at 0 to v_max.  A domain may grow; these edges
+#: must stay inside (R at 100 m, not L_b: at v_max it could not stop before L_b).
+EDGES = {"R.x": (P.ramp_start, F(100)), "R.v": (F(0), P.v_max), "p.x": (F(-700), F(300)),
+         "p.v": (F(0), P.v_max)}
 
 
 def corners() -> list[dict[str, F]]:
@@ -205,9 +206,13 @@ def test_domain_edges_are_inside() -> None:
         s = z3.Solver()  # the proofs' own constraints admit it too
         s.add(*cs, *[z3.Real(k) == z3.RealVal(str(v)) for k, v in c.items()])
         assert s.check() == z3.sat, c
-    # and a state upstream of the ramp's start (-400 m) is not: the test can fail
-    far = dict(corners()[0], **{"R.x": F(-10_000)})
-    assert not all(conditions(AR, neighbourhood(shape, far, AR), dom, P))
+    # R at rest at the very end of the acceleration lane is inside too
+    end = dict(corners()[0], **{"R.x": P.L_b, "R.v": F(0)})
+    assert all(conditions(AR, neighbourhood(shape, end, AR), dom, P))
+    # and a state upstream of the ramp's start (-400 m), or at a speed outside [0, v_max], is
+    # not: the test can fail
+    for k, bad in (("R.x", P.ramp_start - F(1, 100)), ("R.v", P.v_max + F(1, 100)), ("p.v", F(-1, 100))):
+        assert not all(conditions(AR, neighbourhood(shape, dict(corners()[0], **{k: bad}), AR), dom, P)), k
     # R on the acceleration lane is inside only while it can still stop before L_b
     late = dict(corners()[0], **{"R.x": F(199), "R.v": F(16)})
     assert not all(conditions(AR, neighbourhood(shape, late, AR), dom, P))

@@ -1,0 +1,149 @@
+"""The domain holds R at rest, R at any speed up to v_max, and a mainline at rest (SPEC §3
+"every decision that runs"); ``reference`` is defined there (Ref-14).
+
+Each state is run over floats and exact rationals; ``reference`` must give a plan or
+``fallback`` without an exception, the two arithmetics must agree, and an adopted plan
+must pass the plan check exactly.  ``paper`` stays as printed: its Eq (19) / Eq (3)
+divisions by a speed 0 are findings (an infeasible plan naming the equation).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction as F
+
+import pytest
+
+from strategies.arith import FLOAT, ExactArith
+from strategies.controllers import fallback, plan
+from strategies.domain import Domain, in_domain
+from strategies.params import DEFAULT as P
+from strategies.safety import failing
+from strategies.state import MergeState, Vehicle, candidates, reaches, scored
+
+EX = ExactArith()
+Spec = tuple[str, float, float]  # (type, x, v)
+
+
+def state(R: Spec, outer: tuple[Spec, ...], inner: tuple[Spec, ...] = (), exact: bool = False) -> MergeState:
+    num = (lambda v: EX.num(F(str(v)))) if exact else float
+
+    def row(lane: str, specs: tuple[Spec, ...]) -> tuple[Vehicle, ...]:
+        return tuple(Vehicle(f"{lane[0]}{i}", t, lane, num(x), num(v)) for i, (t, x, v) in enumerate(specs))
+
+    R_ = Vehicle("R", R[0], "ramp", num(R[1]), num(R[2]))
+    return MergeState(R_, row("outer", outer), row("inner", inner))
+
+
+def both(R: Spec, outer: tuple[Spec, ...], inner: tuple[Spec, ...] = (), controller: str = "reference"):  # noqa: ANN201
+    """The decision over floats and exactly, which must agree (path and p)."""
+    pf = plan(state(R, outer, inner), controller, P, FLOAT)
+    pe = plan(state(R, outer, inner, exact=True), controller, P, EX)
+    assert (pf.path, pf.coop, pf.feasible) == (pe.path, pe.coop, pe.feasible)
+    return pe
+
+
+def test_domain_ranges_are_the_spec_ones() -> None:
+    dom = Domain()
+    assert dom.R_x == (P.ramp_start, P.L_b) and dom.R_v == (0, P.v_max) and dom.main_v == (0, P.v_max)
+    text = dom.describe()["ranges"]
+    assert "at rest included" in text and "-400.0" in text and "Ref-14" in text
+
+
+TRAFFIC = [
+    (("CAV", -60, 22), ("CAV", -120, 22)),
+    (("CAT", -20, 25), ("CAV", -90, 18), ("CAT", -160, 27)),
+    (("CAV", -150, 0), ("CAV", -200, 10)),
+]
+
+
+@pytest.mark.parametrize("rtype", ["CAV", "CAT"])
+@pytest.mark.parametrize("x", [-400, -395, -150, -0.5])
+@pytest.mark.parametrize("outer", TRAFFIC)
+def test_r_at_rest_on_the_ramp_falls_back(rtype: str, x: float, outer: tuple[Spec, ...]) -> None:
+    R = (rtype, x, 0.0)
+    assert in_domain(state(R, outer))
+    pl = both(R, outer, (("CAV", -100, 20),))
+    assert pl.path == ("fallback",) and pl.feasible and pl.coop is None
+    assert failing(EX, P, pl) == []
+    # paper divides by v_0 = 0 in Eq (19) (or first by a p at rest in Eq (3)): no
+    # exception, an infeasible plan naming the equation
+    pp = both(R, outer, (), "paper")
+    assert not pp.feasible and pp.note in ("division by zero in Eq (19)", "division by zero in Eq (3)")
+
+
+#: R at rest on the acceleration lane: t_r^normal = 0 and R accelerates from rest.
+AT_REST_ON_LANE = [
+    (("CAT", 5, 0), (("CAV", -88, 18),), (), ("lc.direct", "gap.no_leader")),
+    (("CAV", 10, 0), (("CAV", -157, 26), ("CAT", -197, 26)), (("CAV", 46, 7),), ("cav.ramp_adjust",)),
+    (("CAT", 20, 0), (("CAT", -135, 18),), (), ("catcat.ramp_adjust",)),
+    (("CAT", 20, 0), (("CAV", -17, 21),), (("CAV", -12, 24),), ("lc.front_speeds", "gap.no_leader")),
+    (("CAT", 50, 0), (("CAV", -60, 22), ("CAV", -120, 22)), (), ("fallback",)),
+    (("CAT", P.L_b, 0), (("CAV", -60, 22),), (), ("fallback",)),
+]
+
+
+@pytest.mark.parametrize("R, outer, inner, path", AT_REST_ON_LANE)
+def test_r_at_rest_on_the_acceleration_lane_plans_or_falls_back(R: Spec, outer: tuple, inner: tuple,
+                                                                path: tuple[str, ...]) -> None:
+    assert in_domain(state(R, outer, inner))
+    pl = both(R, outer, inner)
+    assert pl.path == path and pl.feasible
+    assert failing(EX, P, pl) == []
+    if path != ("fallback",):
+        vp = pl.vehicle("R")
+        a0 = [a for t, a in vp.traj.segments if t.hi == 0][-1]  # the acceleration from t = 0 on
+        assert vp.traj.v0.hi == 0 and a0.lo > 0  # from rest, accelerating at once (t_r^normal = 0)
+        assert pl.v_merge.lo >= P.v_min and 0 <= pl.merge_x.lo <= P.L_b
+
+
+def test_fallback_of_r_at_rest_stays_at_rest() -> None:
+    for x in (F(-400), F(-30), F(0), F(150), P.L_b):
+        pl = fallback(EX, P, Vehicle("R", "CAT", "ramp", EX.num(x), EX.num(0)))
+        ps = pl.vehicle("R").traj.pieces(EX)
+        assert pl.path == ("fallback",) and all(pc.v.lo == 0 and pc.a.lo == 0 for pc in ps)
+        assert failing(EX, P, pl) == []
+
+
+def test_mainline_at_rest() -> None:
+    # p at rest cannot change lanes "before S_p / v_p" (Eq 3): reference tries the next
+    # candidate (the moving o1), paper divides by 0
+    outer = (("CAV", -40, 0), ("CAV", -150, 22))
+    R = ("CAT", -100, 15)
+    assert in_domain(state(R, outer))
+    pl = both(R, outer)
+    assert pl.coop != "o0" and failing(EX, P, pl) == []
+    only = (("CAV", -40, 0),)
+    assert both(R, only).path == ("fallback",)
+    pp = both(R, only, (), "paper")
+    assert not pp.feasible and "Eq (3)" in pp.note
+    # a whole mainline at rest, both lanes: defined, falls back
+    jam = (("CAV", -10, 0), ("CAT", -30, 0), ("CAV", -50, 0))
+    assert in_domain(state(R, jam, (("CAV", -20, 0),)))
+    assert both(R, jam, (("CAV", -20, 0),)).path == ("fallback",)
+
+
+def test_r_fast_on_the_ramp_is_inside() -> None:
+    # R on the ramp above v_ramp, up to v_max: inside, decided without an exception (the
+    # float nearest v_max = 250/9 m/s lies above it, so 0.01 below)
+    for v in (P.v_ramp + 1, P.v_max - F(1, 100)):
+        R = ("CAV", -300, float(v))
+        assert in_domain(state(R, TRAFFIC[0]))
+        assert both(R, TRAFFIC[0]).feasible
+
+
+def test_candidates_rank_vehicles_at_rest_last() -> None:
+    st = state(("CAT", -32, 16), (("CAV", -56, 0), ("CAV", -56.5, 22), ("CAV", -100, 22)), exact=True)
+    assert [v.id for v in candidates(EX, P, st)] == ["o1", "o2", "o0"]
+    assert not scored(EX, st.R, st.outer[0]) and scored(EX, st.R, st.outer[1])
+    # R at rest upstream: nobody can be scored, the order is by position (ahead first)
+    st = state(("CAT", -32, 0), (("CAV", -100, 22), ("CAV", -56, 22)), exact=True)
+    assert not reaches(EX, st.R)
+    assert [v.id for v in candidates(EX, P, st)] == ["o1", "o0"]
+    assert reaches(EX, state(("CAT", 0, 0), ()).R)
+
+
+def test_outside_the_domain() -> None:
+    # upstream of the ramp's start, faster than v_max, or unable to stop before L_b: outside
+    assert not in_domain(state(("CAV", -400.5, 10), TRAFFIC[0]))
+    assert not in_domain(state(("CAV", -100, float(P.v_max) + 0.01), TRAFFIC[0]))
+    assert not in_domain(state(("CAV", 190, 20), TRAFFIC[0]))
