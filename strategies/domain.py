@@ -20,16 +20,17 @@ from .state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
 class Domain:
     """Ranges of the state at the decision instant (SI units; SPEC §1 coordinates).
 
-    SPEC §3 "every decision that runs": R anywhere on the ramp (from its start,
-    ``Params.ramp_start``) or the acceleration lane, from where it can still stop before
-    L_b at its decel, at any speed in [0, v_max], at rest included; mainline vehicles
-    across the control zone and the acceleration lane at any speed in [0, v_max], at rest
-    included; every initial same-lane gap ≥ S_safe and recoverable by braking at Table 1
-    decel.  ``post_merge`` is how long after t_merge ``gap.continuous`` looks: as long
-    as the plan holds its vehicles.
+    SPEC §3 "every decision that runs": R anywhere on the ramp or the acceleration lane
+    (its whole body from the ramp's start ``Params.ramp_start`` on, as a scenario file
+    must place it: x_R − L_R ≥ −400 m, so ``R_x`` starts at −395 m, the shortest type's),
+    from where it can still stop before L_b at its decel, at any speed in [0, v_max], at
+    rest included; mainline vehicles across the control zone and the acceleration lane at
+    any speed in [0, v_max], at rest included; every initial same-lane gap ≥ S_safe and
+    recoverable by braking at Table 1 decel.  ``post_merge`` is how long after t_merge
+    ``gap.continuous`` looks: as long as the plan holds its vehicles.
     """
 
-    R_x: tuple[F, F] = (DEFAULT.ramp_start, DEFAULT.L_b)
+    R_x: tuple[F, F] = (DEFAULT.ramp_start + min(t.length for t in DEFAULT.types.values()), DEFAULT.L_b)
     R_v: tuple[F, F] = (F(0), DEFAULT.v_max)
     main_x: tuple[F, F] = (F(-700), F(300))
     main_v: tuple[F, F] = (F(0), DEFAULT.v_max)
@@ -41,11 +42,11 @@ class Domain:
                              "follower closing in can keep S_safe braking at its decel (Table 1): "
                              "gap - S_safe >= (v_f - v_l)^2 / (2 decel_f)")
         rx, rv, mx, mv = ([float(a) for a in r] for r in (self.R_x, self.R_v, self.main_x, self.main_v))
-        d["ranges"] = (f"R: x in [{rx[0]}, {rx[1]}] m (the whole ramp from its start to L_b), v in "
-                       f"[{rv[0]}, {rv[1]:.3f}] m/s, at rest included; mainline: x in [{mx[0]}, {mx[1]}] m, "
-                       f"v in [{mv[0]}, {mv[1]:.3f}] m/s, at rest included. Where no case has a plan (R at "
-                       "rest upstream of the acceleration lane, a p at rest asked to change lanes: "
-                       "DEVIATIONS Ref-14) reference falls back")
+        d["ranges"] = (f"R: x in [{rx[0]}, {rx[1]}] m, its body on the ramp (x_R - L_R >= ramp_start = "
+                       f"{float(P.ramp_start)} m) up to L_b, v in [{rv[0]}, {rv[1]:.3f}] m/s, at rest "
+                       f"included; mainline: x in [{mx[0]}, {mx[1]}] m, v in [{mv[0]}, {mv[1]:.3f}] m/s, "
+                       "at rest included. Where no case has a plan (R at rest upstream of the acceleration "
+                       "lane, a p at rest asked to change lanes: DEVIATIONS Ref-14) reference falls back")
         d["R_stops"] = "R can stop before L_b at its decel: x_R + v_R^2 / (2 decel_R) <= L_b"
         d["inner_lane"] = "CAV only"
         d["vehicles"] = ("R; p with p-1, p+1 (outer) and q, q+1 (inner) each present or absent; every type; "
@@ -74,6 +75,7 @@ def conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -
 
     R, p, pm1, pp1, q, qp1 = nb.R, nb.p, nb.pm1, nb.pp1, nb.q, nb.qp1
     cs = rng(R.x, *dom.R_x) + rng(R.v, *dom.R_v)
+    cs.append(ar.ge(R.x - ar.num(P.types[R.vtype].length), ar.num(P.ramp_start)))  # R's body on the ramp
     # R can still stop before the end of the acceleration lane at its decel (issue 9 §4).
     b2 = 2 * P.types[R.vtype].decel
     cs.append(ar.le(R.x * ar.num(b2) + R.v * R.v, ar.num(b2 * P.L_b)))

@@ -184,11 +184,11 @@ def test_plan_check_rejects_a_violated_pair() -> None:
 
 
 #: The documented ranges (``strategies.domain.Domain``, printed in every proof report):
-#: R on the whole ramp from its start (-400 m) to L_b at 0 to v_max, R at rest included;
+#: R on the whole ramp, its body from the ramp's start (-400 m) on, to L_b, at 0 to v_max;
 #: mainline vehicles from -700 m to 300 m at 0 to v_max.  A domain may grow; these edges
 #: must stay inside (R at 100 m, not L_b: at v_max it could not stop before L_b).
-EDGES = {"R.x": (P.ramp_start, F(100)), "R.v": (F(0), P.v_max), "p.x": (F(-700), F(300)),
-         "p.v": (F(0), P.v_max)}
+EDGES = {"R.x": (P.ramp_start + P.types["CAV"].length, F(100)), "R.v": (F(0), P.v_max),
+         "p.x": (F(-700), F(300)), "p.v": (F(0), P.v_max)}
 
 
 def corners() -> list[dict[str, F]]:
@@ -209,9 +209,9 @@ def test_domain_edges_are_inside() -> None:
     # R at rest at the very end of the acceleration lane is inside too
     end = dict(corners()[0], **{"R.x": P.L_b, "R.v": F(0)})
     assert all(conditions(AR, neighbourhood(shape, end, AR), dom, P))
-    # and a state upstream of the ramp's start (-400 m), or at a speed outside [0, v_max], is
+    # and R's body upstream of the ramp's start (-400 m), or a vehicle at a speed outside [0, v_max], is
     # not: the test can fail
-    for k, bad in (("R.x", P.ramp_start - F(1, 100)), ("R.v", P.v_max + F(1, 100)), ("p.v", F(-1, 100))):
+    for k, bad in (("R.x", P.ramp_start + 5 - F(1, 100)), ("R.v", P.v_max + F(1, 100)), ("p.v", F(-1, 100))):
         assert not all(conditions(AR, neighbourhood(shape, dict(corners()[0], **{k: bad}), AR), dom, P)), k
     # R on the acceleration lane is inside only while it can still stop before L_b
     late = dict(corners()[0], **{"R.x": F(199), "R.v": F(16)})

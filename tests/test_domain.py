@@ -44,7 +44,7 @@ def both(R: Spec, outer: tuple[Spec, ...], inner: tuple[Spec, ...] = (), control
 
 def test_domain_ranges_are_the_spec_ones() -> None:
     dom = Domain()
-    assert dom.R_x == (P.ramp_start, P.L_b) and dom.R_v == (0, P.v_max) and dom.main_v == (0, P.v_max)
+    assert dom.R_x == (P.ramp_start + 5, P.L_b) and dom.R_v == (0, P.v_max) and dom.main_v == (0, P.v_max)
     text = dom.describe()["ranges"]
     assert "at rest included" in text and "-400.0" in text and "Ref-14" in text
 
@@ -57,7 +57,7 @@ TRAFFIC = [
 
 
 @pytest.mark.parametrize("rtype", ["CAV", "CAT"])
-@pytest.mark.parametrize("x", [-400, -395, -150, -0.5])
+@pytest.mark.parametrize("x", [-393, -150, -0.5])
 @pytest.mark.parametrize("outer", TRAFFIC)
 def test_r_at_rest_on_the_ramp_falls_back(rtype: str, x: float, outer: tuple[Spec, ...]) -> None:
     R = (rtype, x, 0.0)
@@ -143,7 +143,9 @@ def test_candidates_rank_vehicles_at_rest_last() -> None:
 
 
 def test_outside_the_domain() -> None:
-    # upstream of the ramp's start, faster than v_max, or unable to stop before L_b: outside
-    assert not in_domain(state(("CAV", -400.5, 10), TRAFFIC[0]))
+    # R's body not on the ramp, faster than v_max, or unable to stop before L_b: outside
+    assert in_domain(state(("CAV", -395, 0), TRAFFIC[0])) and in_domain(state(("CAT", -393, 0), TRAFFIC[0]))
+    assert not in_domain(state(("CAV", -395.5, 10), TRAFFIC[0]))
+    assert not in_domain(state(("CAT", -394, 10), TRAFFIC[0]))
     assert not in_domain(state(("CAV", -100, float(P.v_max) + 0.01), TRAFFIC[0]))
     assert not in_domain(state(("CAV", 190, 20), TRAFFIC[0]))
