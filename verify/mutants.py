@@ -151,7 +151,8 @@ CONTROLLER: tuple[Mutant, ...] = (
     Mutant("lc.length_q_as_R", (_e(C, "lane_change", "sub", old="x.length(q)", new="x.length(nb.R)"),),
            (11,), "Eq (6) with L_CAT for L_q", equivalent="more conservative: a longer q"),
     # ---- case-logic faults, with the plan check removed (see above) ---------------------
-    _nocheck("ramp.drop_S_in_D", _e(C, "ramp_adjust", "sub", old="x.space(R, p, v_R)", new="x.c(0)", k=0), (0,),
+    _nocheck("ramp.drop_S_in_D", _e(C, "ramp_adjust", "sub", old="x.space(R, p, v_R)", new="x.c(0)", k=0),
+             (0,),
              "Eq (27) without its spacing", "gap.merge / gap.continuous"),
     _nocheck("ramp.drop_min_amax", _e(C, "ramp_adjust", "keep0", k=1), (0,),
              "a' not capped by R's maximum acceleration", "actuation"),
