@@ -24,12 +24,13 @@ from strategies.state import first_candidate
 from .core import recheck
 from .core.domain import Domain, Shape, shapes, symbolic_state
 from .core.engine import candidates, defined, explore_shape, fresh_context, in_domain, state_names
-from .core.obligations import checks
+from .core.obligations import checks, everyone, position_at
 from .core.symbolic import SymArith
-from .counterexample import scenario
+from .counterexample import NOT_WRITTEN, braking_scenario, braking_script, scenario
 
 SPAN = Fraction(5, 100)
 SELECT_MS = 1_000  # budget of a query that also asks for §3.2.1 to pick p
+AHEAD_MS = 3_000  # budget of a braking query that asks for the unplanned vehicle to lead
 
 
 def _ranges(shape: Shape, dom: Domain) -> dict[str, Fraction]:
@@ -62,26 +63,39 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
     others = [v for v in (nb.pm1, nb.pp1) if v is not None]
     select = sel.axioms + [first_candidate(sel, P, nb.R, nb.p, others)]
     found: list[dict] = []
-    per: dict[tuple[str, tuple[str, ...]], int] = {}
-    blocked: dict[tuple[str, tuple[str, ...]], list[z3.BoolRef]] = {}  # shared by the key's paths
+    per: dict[tuple[str, tuple[str, ...], str], int] = {}  # (obligation, path, traffic)
+    blocked: dict[tuple[str, tuple[str, ...], str], list[z3.BoolRef]] = {}  # shared by the key's paths
     for pr in paths:
         if pr.error is not None:
             continue
         plan = pr.value
         sar = SymArith([])
-        queries: list[tuple[str, str, list[list[z3.BoolRef]]]] = []
+        queries: list[tuple[str, str, str, bool, list[list[z3.BoolRef]], int | None]] = []
+        ahead: list[tuple[str, str, str, bool, list[list[z3.BoolRef]], int | None]] = []
         for sc in pr.side:
-            queries.append(("defined", f"{sc.what} in Eq {sc.eq}", [list(sc.pc) + [z3.Not(sc.cond)]]))
+            queries.append(("defined", f"{sc.what} in Eq {sc.eq}", "constant", False,
+                            [list(sc.pc) + [z3.Not(sc.cond)]], None))
+        vehicles, planned = everyone(sar, plan, nb)
+        by_id = {v.id: v for v in vehicles}
         for chk in checks(sar, P, plan, nb, sar.num(dom.post_merge)):
             if chk.interval is None:
-                queries.append((chk.obligation, chk.detail, [[z3.Not(chk.holds(sar, None))]]))
+                viol = [[z3.Not(chk.holds(sar, None))]]
+                queries.append((chk.obligation, chk.detail, chk.traffic, False, viol, None))
                 continue
             t = z3.Real("t")
             lo, hi = chk.interval
-            base = [t >= lo, t >= 0, z3.Not(chk.holds(sar, t))] + ([t < hi] if hi is not None else [])
-            queries.append((chk.obligation, chk.detail, [base]))
-        for obligation, detail, alts in queries:
-            key = (obligation, plan.path)
+            end = [] if hi is None else [t <= hi] if chk.closed else [t < hi]
+            base = [t >= lo, t >= 0, z3.Not(chk.holds(sar, t))] + end
+            queries.append((chk.obligation, chk.detail, chk.traffic, True, [base], None))
+            free = [i for i in chk.pair or () if i not in planned]
+            if chk.traffic == "braking" and len(free) == 1:
+                # First the violations a scenario can script (SPEC §4 ``actions``): the pair's
+                # leader is the vehicle outside the plan (``counterexample.braking_script``).
+                u, w = by_id[free[0]], by_id[next(i for i in chk.pair if i != free[0])]  # type: ignore[union-attr]
+                lead = position_at(sar, u.traj, t) > position_at(sar, w.traj, t)
+                ahead.append((chk.obligation, chk.detail, chk.traffic, True, [base + [lead]], AHEAD_MS))
+        for obligation, detail, traffic, timed, alts, ms in ahead + queries:
+            key = (obligation, plan.path, traffic)
             blocks = blocked.setdefault(key, [])
             # First states that §3.2.1 hands to p (a replay then takes this path), then,
             # only if there are none, any state of the domain.
@@ -93,16 +107,16 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
                     hyp = pr.axioms + pr.guards + ([] if obligation == "defined" else defined(pr))
                     # The selection adds nonlinear terms: a short try, the plain query stays.
                     r, m = solver.check(hyp + sar.axioms + viol + pick + blocks,
-                                        ms=SELECT_MS if pick else None)
+                                        ms=SELECT_MS if pick else ms)
                     if r != "sat" or m is None:
                         break
                     hit = None
-                    tn = ["t"] if obligation == "gap.continuous" else []
+                    tn = ["t"] if timed else []
                     for values in candidates(m, names + tn, seed):
                         if not in_domain(shape, dom, P, values):
                             continue
                         v = recheck.violation(controller, shape, values, dom, P, plan.path, obligation,
-                                              detail)
+                                              detail, traffic)
                         if v.confirmed and (not pick or recheck.selected(shape, values, P)):
                             hit = (values, v)
                             break
@@ -115,8 +129,11 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
                     per[key] = per.get(key, 0) + 1
                     chosen = bool(pick) or recheck.selected(shape, hit[0], P)
                     found.append({"obligation": obligation, "path": plan.path, "detail": detail,
-                                  "shape": shape, "values": hit[0], "margin": hit[1].margin,
-                                  "note": hit[1].note, "selected": chosen})
+                                  "traffic": traffic, "shape": shape, "values": hit[0],
+                                  "margin": hit[1].margin, "note": hit[1].note, "selected": chosen,
+                                  "scriptable": traffic != "braking" or braking_script(
+                                      controller, shape, hit[0], dom, P, plan.path, obligation, detail)[0]
+                                  is not None})
     return found
 
 
@@ -138,45 +155,83 @@ def corners(controller: str, max_per: int = 3, seed: int = 0, dom: Domain | None
             out += found
             if progress:
                 progress(i + 1, len(jobs))
-    # Keep at most max_per per (obligation, path) over all shapes, smallest states first.
-    out.sort(key=lambda f: (f["path"], f["obligation"], not f["selected"], len(f["values"]), f["shape"].key,
-                            sorted(f["values"].items())))
+    # Keep at most max_per per (obligation, path, traffic) over all shapes, smallest states first.
+    # Braking ones a scenario can script (and that plan() takes) first.
+    out.sort(key=lambda f: (f["path"], f["obligation"], f["traffic"], not (f["selected"] and f["scriptable"]),
+                            not f["selected"], len(f["values"]), f["shape"].key, sorted(f["values"].items())))
     kept, count = [], {}
     for f in out:
-        k = (f["obligation"], f["path"])
+        k = (f["obligation"], f["path"], f["traffic"])
         if count.get(k, 0) < max_per:
             count[k] = count.get(k, 0) + 1
             f["index"] = count[k]
             kept.append(f)
+    for f in kept:
+        if f["traffic"] == "braking":
+            f["scenario"], f["outcome"], f["why"] = braking_scenario(
+                controller, name_of(controller, f), describe(f), f["shape"], f["values"], dom, P, f["path"],
+                f["obligation"], f["detail"])
     return kept
 
 
-def to_scenario(controller: str, f: dict) -> dict:
+def name_of(controller: str, f: dict) -> str:
+    """File name (and scenario name) of a finding; braking-model ones say so."""
+    model = "-braking" if f["traffic"] == "braking" else ""
+    return f"{controller}-{f['obligation']}{model}-{'-'.join(f['path'])}-{f['index']:02d}".replace(".", "_")
+
+
+def describe(f: dict) -> str:
     margin = "n/a" if f["margin"] is None else f"{f['margin']:.4f} m"
-    name = f"{controller}-{f['obligation']}-{'-'.join(f['path'])}-{f['index']:02d}".replace(".", "_")
     chosen = "§3.2.1 picks p" if f["selected"] else "§3.2.1 picks another p (plan() takes another path)"
-    desc = (f"counterexample to {f['obligation']} on path {list(f['path'])} ({f['detail']}); "
-            f"violation margin {margin}; {f['note']}; {chosen}; shape {f['shape'].key}")
-    return scenario(name, desc, f["shape"], f["values"])
+    return (f"counterexample to {f['obligation']} ({f['traffic']} traffic model) on path {list(f['path'])} "
+            f"({f['detail']}); violation margin {margin}; {f['note']}; {chosen}; shape {f['shape'].key}")
+
+
+def to_scenario(controller: str, f: dict) -> dict:
+    """The finding as a scenario: a braking one with its ``actions`` when it has them, else
+    the bare state, its description saying why no action scenario was written."""
+    if f.get("scenario") is not None:
+        return f["scenario"]
+    desc = describe(f)
+    if f["traffic"] == "braking":
+        desc += f"; no action scenario written ({f.get('outcome')}): {f.get('why')}"
+    return scenario(name_of(controller, f), desc, f["shape"], f["values"])
+
+
+def braking_counts(found: list[dict]) -> dict[str, int]:
+    """How many braking-model counterexamples were found and what became of each."""
+    out = {"counterexamples": 0, "written": 0, **dict.fromkeys(NOT_WRITTEN, 0)}
+    for f in found:
+        if f["traffic"] == "braking":
+            out["counterexamples"] += 1
+            out[f.get("outcome") or "not_confirmed"] += 1
+    return out
 
 
 def report(controller: str, found: list[dict], seconds: float, dom: Domain, P: Params) -> dict:
     entries = []
     for f in found:
-        entries.append({"id": f["obligation"], "path": list(f["path"]), "status": "counterexample",
-                        "seconds": 0.0, "counterexample": to_scenario(controller, f), "detail": f["detail"],
-                        "margin": None if f["margin"] is None else round(f["margin"], 6),
-                        "p_selected": f["selected"]})
+        e = {"id": f["obligation"], "path": list(f["path"]), "traffic": f["traffic"],
+             "status": "counterexample", "seconds": 0.0, "counterexample": to_scenario(controller, f),
+             "detail": f["detail"],
+             "margin": None if f["margin"] is None else round(f["margin"], 6), "p_selected": f["selected"]}
+        if f["traffic"] == "braking":
+            e["written"] = f.get("outcome") == "written"
+            e["actions"] = f.get("why", "")
+        entries.append(e)
     return {"format": "mergeproof.proof/1", "controller": controller, "z3": z3.get_version_string(),
-            "domain": dom.describe(P), "obligations": entries,
+            "domain": dom.describe(P), "obligations": entries, "braking_scenarios": braking_counts(found),
             "summary": {"proved": 0, "counterexample": len(entries), "unknown": 0,
                         "seconds": round(seconds, 3)}}
 
 
 def write_scenarios(rep: dict, out: Path) -> list[Path]:
+    """Every entry's scenario, except braking-model ones without an action script."""
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for e in rep["obligations"]:
+        if e.get("written") is False:
+            continue
         obj = e["counterexample"]
         p = out / f"{obj['name']}.json"
         write_atomic(p, dumps(validate(obj, str(p))))
@@ -202,6 +257,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     else:
         print(f"{len(files)} counterexamples for {args.controller}, written to {out}/")
         for e in rep["obligations"]:
-            name = e["counterexample"]["name"]
-            print(f"  {e['id']:<16} {' > '.join(e['path'])}  margin {e['margin']}  {name}")
+            name = e["counterexample"]["name"] if e.get("written", True) else f"(not written: {e['actions']})"
+            print(f"  {e['id']:<16} {e['traffic']:<8} {' > '.join(e['path'])}  margin {e['margin']}  {name}")
+        print(f"  braking model: {rep['braking_scenarios']}")
     return 1 if files else 0
