@@ -117,12 +117,23 @@ class Brake:
     decel: Fraction
     duration: Fraction
 
-    def actions(self) -> dict[str, list[dict]]:
-        return {self.leader: [{"t": float(self.t), "accel": -float(self.decel), "for": float(self.duration)}]}
+    def start(self) -> Fraction:
+        """t* as written: to the millisecond, not later than t*."""
+        return Fraction(math.floor(self.t * 1000), 1000)
+
+    def window(self, horizon: float) -> Fraction:
+        """``for`` as written: to the millisecond, long enough to come to rest, inside the horizon."""
+        return min(Fraction(math.ceil((self.t - self.start() + self.duration) * 1000), 1000),
+                   Fraction(repr(horizon)) - self.start())
 
     def horizon(self) -> float:
         """Long enough to see the leader stop and what follows it (at least SPEC's 40 s)."""
         return float(max(40, math.ceil(self.t + self.duration + Fraction(AFTER_STOP))))
+
+    def actions(self) -> dict[str, list[dict]]:
+        window = self.window(self.horizon())
+        step = {"t": float(self.start()), "accel": -float(self.decel), "for": float(window)}
+        return {self.leader: [step]}
 
 
 def braking_script(controller: str, shape: Shape, values: dict[str, Fraction], dom: Domain, P: Params,
@@ -166,20 +177,24 @@ def file_values(scn: Scenario) -> dict[str, Fraction]:
     return out
 
 
-def plan_keeps(controller: str, scn: Scenario, path: tuple[str, ...], leader: str, P: Params) -> bool:
-    """``plan()`` on the file's state with its scripted vehicles fixed — over exact rationals
-    and over floats, as the replay runs it — takes ``path`` and leaves ``leader`` alone."""
+def plan_keeps(controller: str, scn: Scenario, path: tuple[str, ...], leader: str, P: Params) -> str | None:
+    """None if ``plan()`` on the file's state with its scripted vehicles fixed — over exact
+    rationals and over floats, as the replay runs it — takes ``path`` and leaves ``leader``
+    alone; else what it does instead."""
     vals = file_values(scn)
-    for ar in (ExactArith(), FLOAT):
+    for ar, arith in ((ExactArith(), "exact"), (FLOAT, "float")):
         vehicles = [Vehicle(v.id, v.type, v.lane, ar.num(vals[f"{v.id}.x"]), ar.num(vals[f"{v.id}.v"]))
                     for v in scn.vehicles]
         try:
             pl = plan(merge_state(scn.target, vehicles, P, scn.scripted), controller, P, ar)
-        except (Undecided, Undefined):
-            return False
-        if pl.path != path or leader in {v.id for v in pl.vehicles}:
-            return False
-    return True
+        except (Undecided, Undefined) as e:
+            return f"plan() ({arith}) fails: {e}"
+        if pl.path != path:
+            return (f"with {leader} scripted, plan() ({arith}) takes {list(pl.path)} with p = {pl.coop}, "
+                    f"not {list(path)}")
+        if leader in {v.id for v in pl.vehicles}:
+            return f"plan() ({arith}) plans {leader}"
+    return None
 
 
 def braking_scenario(controller: str, name: str, description: str, shape: Shape, values: dict[str, Fraction],
@@ -200,10 +215,10 @@ def braking_scenario(controller: str, name: str, description: str, shape: Shape,
         scn = validate(obj, f"{name}.json")
     except InputError as e:
         return None, "not_confirmed", f"the action scenario is rejected: {e}"
-    if not plan_keeps(controller, scn, path, brake.leader, P):
-        return None, "path_changed", (f"with {brake.leader} scripted, plan() no longer takes "
-                                      f"{list(path)} on the file's state")
-    again = dict(file_values(scn), t=Fraction(repr(float(brake.t))))
+    changed = plan_keeps(controller, scn, path, brake.leader, P)
+    if changed is not None:
+        return None, "path_changed", changed
+    again = dict(file_values(scn), t=brake.t)
     v = recheck.violation(controller, shape, again, dom, P, path, obligation, detail, "braking")
     if not v.confirmed:
         return None, "not_confirmed", f"the file's state is not a braking violation exactly: {v.note}"

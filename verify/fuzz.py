@@ -9,6 +9,7 @@ violation it finds; each shrunk state is written as a scenario.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
@@ -17,15 +18,21 @@ from hypothesis import strategies as st
 
 from scenarios.atomic import write_atomic
 from scenarios.scenario import dumps, validate
-from strategies.arith import ExactArith, Undecided, Undefined
+from strategies.arith import ExactArith, Num, Undecided, Undefined
 from strategies.controllers import decide_or_fallback
 from strategies.params import DEFAULT, Params
+from strategies.plan import Plan
+from strategies.state import Neighbourhood
 
+from .core import recheck
 from .core.domain import Domain, Shape, shapes
 from .core.engine import in_domain, state_names
-from .core.obligations import checks, physical
-from .core.recheck import _timed, neighbourhood
-from .counterexample import scenario
+from .core.obligations import Check, checks, everyone, physical, position_at
+from .core.recheck import neighbourhood
+from .counterexample import braking_scenario, failing_instant, scenario
+
+#: Hypothesis rounds; each finds (and shrinks) one new violation.
+ROUNDS = 16
 
 
 def _decimal(lo: Fraction, hi: Fraction) -> st.SearchStrategy[Fraction]:
@@ -44,18 +51,37 @@ def states(dom: Domain, P: Params) -> st.SearchStrategy[tuple[Shape, dict[str, F
     return st.sampled_from(shapes()).flatmap(for_shape)
 
 
+@dataclass(frozen=True)
+class Violation:
+    """One obligation instance the exact run violates (``t``: a violating instant of a timed one)."""
+
+    obligation: str
+    path: tuple[str, ...]
+    detail: str
+    traffic: str = "constant"
+    t: Fraction | None = None
+    # braking model: the pair's leader at t is outside the plan (SPEC §4 actions) and §3.2.1
+    # hands the state to the shape's p (so that plan() takes the path)
+    scriptable: bool = False
+
+    @property
+    def key(self) -> tuple[str, tuple[str, ...], str]:
+        return (self.obligation, self.path, self.traffic)
+
+
 def violations(controller: str, shape: Shape, values: dict[str, Fraction], dom: Domain, P: Params
-               ) -> list[tuple[str, tuple[str, ...], str, float]]:
-    """(obligation, path, detail, margin) of every obligation the exact run violates."""
+               ) -> list[Violation]:
+    """Every obligation instance, in both traffic models, the exact run violates: commands
+    as planned, gaps on the physical plan (timed ones at ``counterexample.failing_instant``)."""
     ar = ExactArith()
     try:
         plan = decide_or_fallback(ar, P, neighbourhood(shape, values, ar), controller)
     except Undefined as e:
-        return [("defined", (), str(e), 0.0)]
+        return [Violation("defined", (), str(e))]
     except Undecided:
         return []
     if not plan.vehicles:
-        return [("defined", plan.path, plan.note, 0.0)] if "Eq" in plan.note else []
+        return [Violation("defined", plan.path, plan.note)] if "Eq" in plan.note else []
     out = []
     try:
         nb = neighbourhood(shape, values, ar)
@@ -63,17 +89,37 @@ def violations(controller: str, shape: Shape, values: dict[str, Fraction], dom: 
         for chk in checks(ar, P, plan, nb, ar.num(dom.post_merge)):
             if chk.interval is None and chk.obligation in ("actuation", "speed", "lane.end"):
                 if not chk.holds(ar, None):
-                    out.append((chk.obligation, plan.path, chk.detail, 0.0))
+                    out.append(Violation(chk.obligation, plan.path, chk.detail))
         for chk in checks(ar, P, phys, nb, ar.num(dom.post_merge)):
-            if chk.obligation in ("gap.merge", "gap.lane_change") and not chk.holds(ar, None):
-                out.append((chk.obligation, plan.path, chk.detail, 0.0))
-            if chk.interval is not None:
-                v = _timed(ar, P, phys, nb, chk, None)
-                if v.confirmed:
-                    out.append((chk.obligation, plan.path, chk.detail, v.margin or 0.0))
+            if chk.obligation not in ("gap.merge", "gap.lane_change", "gap.continuous"):
+                continue
+            if chk.interval is None:
+                if not chk.holds(ar, None):
+                    out.append(Violation(chk.obligation, plan.path, chk.detail, chk.traffic))
+                continue
+            t = failing_instant(ar, P, phys, nb, chk)
+            if t is not None:
+                out.append(Violation(chk.obligation, plan.path, chk.detail, chk.traffic, t.mid(),
+                                     chk.traffic == "braking" and leader_free(ar, phys, nb, chk, t)
+                                     and recheck.selected(shape, values, P)))
     except Undecided:
         return out
     return out
+
+
+def leader_free(ar: ExactArith, phys: Plan, nb: Neighbourhood, chk: Check, t: Num) -> bool:
+    """Is the vehicle ahead of the check's pair at t one the plan leaves alone?"""
+    vs, planned = everyone(ar, phys, nb)
+    a, b = (next(v for v in vs if v.id == i) for i in chk.pair)  # type: ignore[union-attr]
+    lead = b if ar.lt(position_at(ar, a.traj, t), position_at(ar, b.traj, t)) else a
+    return lead.id not in planned
+
+
+def confirm(controller: str, shape: Shape, values: dict[str, Fraction], dom: Domain, P: Params, v: Violation
+            ) -> recheck.Verdict:
+    """The exact re-check of the trusted core (``recheck.violation``) of one violation."""
+    vals = values if v.t is None else dict(values, t=v.t)
+    return recheck.violation(controller, shape, vals, dom, P, v.path, v.obligation, v.detail, v.traffic)
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
@@ -84,26 +130,29 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     found = search(args.controller, args.examples or 300, args.seed or 0, dom, DEFAULT)
     files = []
     for f in found:
-        obj = scenario(f["name"], f["description"], f["shape"], f["values"])
-        p = out / f"{obj['name']}.json"
-        write_atomic(p, dumps(validate(obj, str(p))))
+        if f["scenario"] is None:
+            continue
+        p = out / f"{f['scenario']['name']}.json"
+        write_atomic(p, dumps(validate(f["scenario"], str(p))))
         files.append(str(p))
-        f["scenario"] = obj
     if args.json:
         print_json({"format": "mergeproof.fuzz/1", "controller": args.controller,
-                    "counterexamples": [f["scenario"] for f in found]})
+                    "counterexamples": [f["scenario"] or f["state"] for f in found],
+                    "findings": [{"id": f["obligation"], "path": list(f["path"]), "traffic": f["traffic"],
+                                  "written": f["scenario"] is not None, "note": f["note"]} for f in found]})
     else:
-        where = f", written to {out}/" if found else ""
+        where = f", {len(files)} written to {out}/" if found else ""
         print(f"{len(found)} shrunk counterexamples for {args.controller}{where}")
         for f in found:
-            print(f"  {f['obligation']:<16} {' > '.join(f['path'])}  {f['scenario']['name']}")
+            name = f["scenario"]["name"] if f["scenario"] else f"(not written: {f['note']})"
+            print(f"  {f['obligation']:<16} {f['traffic']:<8} {' > '.join(f['path'])}  {name}")
     return 1 if found else 0
 
 
 def search(controller: str, examples: int, seed_: int, dom: Domain, P: Params) -> list[dict]:
     """Hypothesis search: each round finds and shrinks one new violated (obligation, path)."""
-    found: dict[tuple[str, tuple[str, ...]], dict] = {}
-    for rnd in range(8):
+    found: dict[tuple[str, tuple[str, ...], str], dict] = {}
+    for rnd in range(ROUNDS):
         box: list = []
 
         @settings(max_examples=examples, database=None, deadline=None,
@@ -112,7 +161,10 @@ def search(controller: str, examples: int, seed_: int, dom: Domain, P: Params) -
         @given(states(dom, P))
         def prop(sv: tuple[Shape, dict[str, Fraction]]) -> None:
             shape, values = sv
-            new = [v for v in violations(controller, shape, values, dom, P) if (v[0], v[1]) not in found]
+            # A braking key found only with a planned leader stays open for a scriptable one.
+            new = [v for v in violations(controller, shape, values, dom, P) if v.key not in found
+                   or (v.scriptable and found[v.key]["scenario"] is None)]
+            new.sort(key=lambda v: not v.scriptable)
             if new:
                 box[:] = [(shape, values, new[0])]  # noqa: B023 - read right after prop() returns
                 raise AssertionError(new[0])
@@ -120,16 +172,41 @@ def search(controller: str, examples: int, seed_: int, dom: Domain, P: Params) -
         try:
             prop()
         except AssertionError:
-            shape, values, (ob, path, detail, margin) = box[0]
-            name = f"fuzz-{controller}-{ob}-{'-'.join(path) or 'none'}".replace(".", "_")
-            found[(ob, path)] = {
-                "obligation": ob, "path": path, "shape": shape, "values": values, "name": name,
-                "description": f"Hypothesis, shrunk: {ob} fails on {list(path)} ({detail}); "
-                               f"violation margin {margin:.4f} m; shape {shape.key}"}
-            print(f"  fuzz: {ob} on {' > '.join(path)}", file=sys.stderr)
+            shape, values, v = box[0]
+            found[v.key] = finding(controller, shape, values, v, dom, P)
+            print(f"  fuzz: {v.obligation} ({v.traffic}) on {' > '.join(v.path)}", file=sys.stderr)
             continue
         break
-    return list(found.values())
+    # Only what the exact re-check confirms is a counterexample (the rest is never reported).
+    return [f for f in found.values() if f["confirmed"]]
 
 
-__all__ = ["run", "search", "states", "violations"]
+def finding(controller: str, shape: Shape, values: dict[str, Fraction], v: Violation, dom: Domain, P: Params
+            ) -> dict:
+    """A shrunk violation, re-checked exactly, with its scenario: braking-model ones with
+    ``actions`` (``counterexample.braking_scenario``), or None and why not."""
+    verdict = confirm(controller, shape, values, dom, P, v)
+    model = "-braking" if v.traffic == "braking" else ""
+    name = f"fuzz-{controller}-{v.obligation}{model}-{'-'.join(v.path) or 'none'}".replace(".", "_")
+    margin = f"{verdict.margin:.4f} m" if verdict.margin is not None else "n/a"
+    desc = (f"Hypothesis, shrunk: {v.obligation} ({v.traffic} traffic model) fails on {list(v.path)} "
+            f"({v.detail}); violation margin {margin}; {verdict.note}; shape {shape.key}")
+    state = scenario(name, desc, shape, values, P=P)
+    out = {"obligation": v.obligation, "path": v.path, "traffic": v.traffic, "detail": v.detail,
+           "shape": shape, "values": values, "name": name, "description": desc, "state": state,
+           "confirmed": verdict.confirmed}
+    if not verdict.confirmed:
+        out.update(scenario=None, outcome="not_confirmed", note=f"exact re-check: {verdict.note}")
+    elif v.traffic == "braking":
+        vals = values if v.t is None else dict(values, t=v.t)
+        obj, outcome, note = braking_scenario(controller, name, desc, shape, vals, dom, P, v.path,
+                                              v.obligation, v.detail)
+        out.update(scenario=obj, outcome=outcome, note=note)
+        if obj is None:
+            out["state"]["description"] += f"; no action scenario written ({outcome}): {note}"
+    else:
+        out.update(scenario=state, outcome="written", note="")
+    return out
+
+
+__all__ = ["Violation", "confirm", "finding", "run", "search", "states", "violations"]
