@@ -3,7 +3,16 @@ violated (obligation, path), each written as a scenario file.
 
 Diversity: after each confirmed counterexample the region around it is blocked (every
 state variable within 5% of its range of the found value is excluded as a whole) and
-z3 is asked again, up to ``--max`` per (obligation, path).
+z3 is asked again, up to ``--max`` per (obligation, path, traffic model).
+
+Both traffic models of SPEC §7: every ``Check`` of ``checks()`` is searched and re-checked
+in its own model (``recheck.violation(..., traffic)``).  A ``braking`` counterexample is
+written with SPEC §4 ``actions`` (``counterexample.braking_scenario``: the leader of the
+pair brakes at its decel from the instant t* where Room_ρ fails).  Violations whose leader
+is outside the plan are asked for first; one whose leader is planned is reported (the
+proof result) but has no action scenario (a scripted vehicle is outside every plan), and
+neither has one whose file would make ``plan()`` take another path: both are counted
+(``braking_scenarios`` of the report).
 """
 
 from __future__ import annotations
@@ -155,17 +164,28 @@ def corners(controller: str, max_per: int = 3, seed: int = 0, dom: Domain | None
             out += found
             if progress:
                 progress(i + 1, len(jobs))
-    # Keep at most max_per per (obligation, path, traffic) over all shapes, smallest states first.
-    # Braking ones a scenario can script (and that plan() takes) first.
-    out.sort(key=lambda f: (f["path"], f["obligation"], f["traffic"], not (f["selected"] and f["scriptable"]),
-                            not f["selected"], len(f["values"]), f["shape"].key, sorted(f["values"].items())))
+    return script(controller, select(out, max_per), dom, P)
+
+
+def select(found: list[dict], max_per: int) -> list[dict]:
+    """At most ``max_per`` per (obligation, path, traffic) over all shapes, smallest states
+    first (braking ones a scenario can script, and that plan() takes, before the rest);
+    each gets its ``index`` within its key."""
+    found = sorted(found, key=lambda f: (f["path"], f["obligation"], f["traffic"],
+                                         not (f["selected"] and f["scriptable"]), not f["selected"],
+                                         len(f["values"]), f["shape"].key, sorted(f["values"].items())))
     kept, count = [], {}
-    for f in out:
+    for f in found:
         k = (f["obligation"], f["path"], f["traffic"])
         if count.get(k, 0) < max_per:
             count[k] = count.get(k, 0) + 1
-            f["index"] = count[k]
-            kept.append(f)
+            kept.append({**f, "index": count[k]})
+    return kept
+
+
+def script(controller: str, kept: list[dict], dom: Domain, P: Params) -> list[dict]:
+    """Each braking-model finding with its action scenario (``counterexample.braking_scenario``):
+    ``scenario`` (None if none), ``outcome`` ("written" or one of ``NOT_WRITTEN``), ``why``."""
     for f in kept:
         if f["traffic"] == "braking":
             f["scenario"], f["outcome"], f["why"] = braking_scenario(
