@@ -2,8 +2,12 @@
 
 It draws neighbourhood states (shape and numbers inside ``Domain``), runs the
 controller's own code exactly (``ExactArith``), evaluates the same obligation
-predicates as the proofs on the physical plan, and lets Hypothesis shrink the first
-violation it finds; each shrunk state is written as a scenario.
+predicates as the proofs on the physical plan — in both traffic models of SPEC §7 — and
+lets Hypothesis shrink the first violation it finds.  Each shrunk violation is re-checked
+by the trusted core (``recheck.violation`` in its model) before it is reported and written
+as a scenario; a ``braking`` one with the same SPEC §4 ``actions`` as ``corners``
+(``counterexample.braking_scenario``), or, when its leader is planned or plan() would take
+another path, reported without a file (the reason in the report).
 """
 
 from __future__ import annotations
