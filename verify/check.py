@@ -157,8 +157,8 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
     generated = replays["corners"].get("reference", []) + replays["witnesses"]["reference"]
     waiting = [r for r in generated if r["verdict"] == "no_merge"]
     baseline = {r["source"]: r for r in replays["corners"].get("none", [])}
-    as_none = [r for r in generated if r["verdict"] == "gap_violation" and also_without_control(
-        r, baseline.get(r["source"]))]
+    as_none = [r for r in generated if r["verdict"] in ("gap_violation", "collision")
+               and also_without_control(r, baseline.get(r["source"]))]
     for r in generated:
         if r["verdict"] != "safe" and r not in waiting and r not in as_none:
             short.append(f"reference replay of {r['source']}: {r['verdict']}")
@@ -184,15 +184,20 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
                     "reference_no_merge_on_corner_states": sum(
                         1 for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"),
                     "corner_states": len(replays["corners"].get("reference", [])),
-                    "reference_gap_violations_none_has_too": [r["source"] for r in as_none],
+                    "reference_violations_none_has_too": [r["source"] for r in as_none],
                     # SPEC §3 scope: every decision a replay hands the controller, in the domain?
                     "decisions": len(decisions), "decisions_outside_domain": outside},
     }
 
 
 def also_without_control(r: dict, none: dict | None) -> bool:
-    """Every pair below S_safe in reference's replay is below S_safe without control too."""
-    if none is None or r["collisions"]:
+    """Every pair below S_safe in reference's replay is below S_safe without control too,
+    and every pair that collides collides without control too (traffic reference left
+    alone: a scripted braking leader in front of a tight IDM chain, SPEC §7)."""
+    if none is None:
+        return False
+    hits = {(c["collider"], c["victim"]) for c in none["collisions"]}
+    if not all((c["collider"], c["victim"]) in hits for c in r["collisions"]):
         return False
     pairs = {(g["leader"], g["follower"]) for g in none["gap_violations"]}
     return all((g["leader"], g["follower"]) in pairs for g in r["gap_violations"])
