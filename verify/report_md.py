@@ -128,8 +128,8 @@ def verification(result: dict) -> str:
                   f"{v['reference_no_merge_on_corner_states']} end in `no_merge` (it fell back and R was "
                   "still waiting at the horizon) — not unsafe, but not a merge either."]
     if v.get("reference_violations_none_has_too"):
-        lines += ["", "Gap violations and contacts in `reference` replays that the same state also has without control "
-                  "(`none`, the same pairs; not counted as shortfalls): "
+        lines += ["", "Gap violations and contacts in `reference` replays that the same state also has "
+                  "without control (`none`, the same pairs; not counted as shortfalls): "
                   + ", ".join(f"`{s}`" for s in v["reference_violations_none_has_too"]) + "."]
     if "decisions" in v:
         lines += ["", f"Decisions the replays handed a controller: {v['decisions']}; outside the domain "
