@@ -24,7 +24,7 @@ class Domain:
     (its whole body from the ramp's start ``Params.ramp_start`` on, as a scenario file
     must place it: x_R − L_R ≥ −400 m, so ``R_x`` starts at −395 m, the shortest type's),
     from where it can still stop before L_b at its decel, at any speed in [0, v_max], at
-    rest included; mainline vehicles across the control zone and the acceleration lane at
+    rest included; mainline vehicles anywhere on the mainline (SPEC §1: −1000 to 700 m) at
     any speed in [0, v_max], at rest included; every initial same-lane gap ≥ S_safe and
     recoverable by braking at Table 1 decel.  ``post_merge`` is how long after t_merge
     ``gap.continuous`` looks: as long as the plan holds its vehicles.
@@ -32,7 +32,7 @@ class Domain:
 
     R_x: tuple[F, F] = (DEFAULT.ramp_start + min(t.length for t in DEFAULT.types.values()), DEFAULT.L_b)
     R_v: tuple[F, F] = (F(0), DEFAULT.v_max)
-    main_x: tuple[F, F] = (F(-700), F(300))
+    main_x: tuple[F, F] = (DEFAULT.main_start, DEFAULT.main_end)  # the whole mainline (SPEC §1)
     main_v: tuple[F, F] = (F(0), DEFAULT.v_max)
     post_merge: F = DEFAULT.plan_hold  # as long as the plan holds its vehicles
 
@@ -53,9 +53,10 @@ class Domain:
                          "any number of further vehicles in each lane, checked by the pair lemma")
         d["heavy_flow"] = f"p-1 to p+1 within {float(P.heavy_span)} m (Params.heavy_span)"
         d["time"] = f"continuous, t in [0, t_merge + {float(self.post_merge)} s]"
-        d["unplanned_traffic"] = ("constant model: vehicles a plan leaves out keep lane and speed (the "
-                                  "replay's runtime monitor hands the plan back, before a planned lane "
-                                  "change if need be, when that fails: DEVIATIONS Ref-12)")
+        d["unplanned_traffic"] = ("constant model: vehicles a plan leaves out keep lane and speed; braking "
+                                  "model (SPEC §7): they may brake or accelerate anywhere within their "
+                                  "type's limits, and each gap.* obligation states the follower's Room_rho "
+                                  "(the proved runtime shield of DEVIATIONS Ref-12 then keeps S_safe)")
         return d
 
 
