@@ -85,6 +85,12 @@ def _all_witnesses(controller: str, dom: Domain, P: Params, results: list[ShapeR
         r.seconds += time.perf_counter() - t0
 
 
+#: Where ``_sampled_witnesses`` draws nine states in ten (a search heuristic: a witness
+#: is confirmed exactly, wherever it was found).
+TYPICAL = {"R.v": (Fraction(1), DEFAULT.v_ramp), "x": (Fraction(-700), Fraction(300)),
+           "v": (DEFAULT.v_min, DEFAULT.v_max)}
+
+
 def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeResult,
                        missing: set[str], n: int = 2000, seed: int = 0) -> None:
     """Witnesses are states, however found: seeded random states of the domain box,
@@ -105,10 +111,15 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
     for nm in names:
         if not nm.startswith("R."):
             box[nm] = dom.main_x if nm.endswith(".x") else dom.main_v
-    for _ in range(n):
+    # Mostly where merges happen (the paper's speeds, p near the acceleration lane): the
+    # domain's edges (R at rest, a stopped mainline far upstream) mostly fall back.
+    typical = {nm: (max(lo, t[0]), min(hi, t[1])) for nm, (lo, hi) in box.items()
+               for t in [TYPICAL.get(nm.split(".")[1] if not nm.startswith("R.") else nm, (lo, hi))]}
+    for k in range(n):
         if not missing - set(res.witnesses):
             break
-        draw = {nm: rng.uniform(float(lo), float(hi)) for nm, (lo, hi) in box.items() if nm in names}
+        use = typical if k % 10 else box
+        draw = {nm: rng.uniform(float(lo), float(hi)) for nm, (lo, hi) in use.items() if nm in names}
         # Neighbours placed around p (the domain wants p-1 and q ahead, p+1 and q+1 behind).
         for nm, sign in (("pm1.x", 1), ("q.x", 1), ("pp1.x", -1), ("qp1.x", -1)):
             if nm in draw:
