@@ -21,6 +21,7 @@ from collections import Counter
 
 
 def scenarios(n: int, seed: int) -> list:
+    from scenarios.errors import InputError
     from scenarios.scenario import validate
     from strategies.domain import in_domain
     from strategies.params import DEFAULT as P
@@ -41,8 +42,11 @@ def scenarios(n: int, seed: int) -> list:
                 d["actions"] = [{"t": t, "accel": -float(P.types[v.vtype].decel),
                                  "for": round(rng.uniform(1.5, 4.0), 1)}]
             vehicles.append(d)
-        out.append(validate({"format": "mergeproof.scenario/1", "name": f"braking-{len(out):03d}",
-                             "horizon": 40.0, "target": "R", "vehicles": vehicles}, "<braking>"))
+        try:
+            out.append(validate({"format": "mergeproof.scenario/1", "name": f"braking-{len(out):03d}",
+                                 "horizon": 40.0, "target": "R", "vehicles": vehicles}, "<braking>"))
+        except InputError:
+            continue  # a body that sticks out of the network (the domain's mainline starts at its edge)
     return out
 
 
