@@ -32,7 +32,9 @@ class Domain:
 
     R_x: tuple[F, F] = (DEFAULT.ramp_start + min(t.length for t in DEFAULT.types.values()), DEFAULT.L_b)
     R_v: tuple[F, F] = (F(0), DEFAULT.v_max)
-    main_x: tuple[F, F] = (DEFAULT.main_start, DEFAULT.main_end)  # the whole mainline (SPEC §1)
+    # The whole mainline (SPEC §1), each body on it: x − L ≥ main_start (``conditions``).
+    main_x: tuple[F, F] = (DEFAULT.main_start + min(t.length for t in DEFAULT.types.values()),
+                           DEFAULT.main_end)
     main_v: tuple[F, F] = (F(0), DEFAULT.v_max)
     post_merge: F = DEFAULT.plan_hold  # as long as the plan holds its vehicles
 
@@ -45,8 +47,9 @@ class Domain:
         d["ranges"] = (f"R: x in [{rx[0]}, {rx[1]}] m, its body on the ramp (x_R - L_R >= ramp_start = "
                        f"{float(P.ramp_start)} m) up to L_b, v in [{rv[0]}, {rv[1]:.3f}] m/s, at rest "
                        f"included; mainline: x in [{mx[0]}, {mx[1]}] m, v in [{mv[0]}, {mv[1]:.3f}] m/s, "
-                       "at rest included. Where no case has a plan (R at rest upstream of the acceleration "
-                       "lane, a p at rest asked to change lanes: DEVIATIONS Ref-15) reference falls back")
+                       "its body on the mainline, at rest included. Where no case has a plan (R at rest "
+                       "upstream of the acceleration lane, a p at rest asked to change lanes: DEVIATIONS "
+                       "Ref-15) reference falls back")
         d["R_stops"] = "R can stop before L_b at its decel: x_R + v_R^2 / (2 decel_R) <= L_b"
         d["inner_lane"] = "CAV only"
         d["vehicles"] = ("R; p with p-1, p+1 (outer) and q, q+1 (inner) each present or absent; every type; "
@@ -83,6 +86,8 @@ def conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -
     for v in (p, pm1, pp1, q, qp1):
         if v is not None:
             cs += rng(v.x, *dom.main_x) + rng(v.v, *dom.main_v)
+            # its body on the mainline, as a scenario file must place it (SPEC §4)
+            cs.append(ar.ge(v.x - ar.num(P.types[v.vtype].length), ar.num(P.main_start)))
     if pm1 is not None:
         cs += apart(ar, P, pm1, p)
     if pp1 is not None:

@@ -205,11 +205,11 @@ def test_plan_check_rejects_a_violated_pair() -> None:
 
 #: The documented ranges (``strategies.domain.Domain``, printed in every proof report):
 #: R on the whole ramp, its body from the ramp's start (-400 m) on, to L_b, at 0 to v_max;
-#: mainline vehicles on the whole mainline (-1000 m to 700 m, SPEC §1) at 0 to v_max.  A
+#: mainline vehicles on the whole mainline (bodies in -1000 m to 700 m, SPEC §1) at 0 to v_max.  A
 #: domain may grow; these edges must stay inside (R at 100 m, not L_b: at v_max it could
 #: not stop before L_b).
 EDGES = {"R.x": (P.ramp_start + P.types["CAV"].length, F(100)), "R.v": (F(0), P.v_max),
-         "p.x": (P.main_start, P.main_end), "p.v": (F(0), P.v_max)}
+         "p.x": (P.main_start + P.types["CAV"].length, P.main_end), "p.v": (F(0), P.v_max)}
 
 
 def corners() -> list[dict[str, F]]:

@@ -1,5 +1,5 @@
 """The domain holds R at rest, R at any speed up to v_max, and a mainline at rest (SPEC §3
-"every decision that runs"); ``reference`` is defined there (Ref-14).
+"every decision that runs"); ``reference`` is defined there (Ref-15).
 
 Each state is run over floats and exact rationals; ``reference`` must give a plan or
 ``fallback`` without an exception, the two arithmetics must agree, and an adopted plan
@@ -46,7 +46,7 @@ def test_domain_ranges_are_the_spec_ones() -> None:
     dom = Domain()
     assert dom.R_x == (P.ramp_start + 5, P.L_b) and dom.R_v == (0, P.v_max) and dom.main_v == (0, P.v_max)
     text = dom.describe()["ranges"]
-    assert "at rest included" in text and "-400.0" in text and "Ref-14" in text
+    assert "at rest included" in text and "-400.0" in text and "Ref-15" in text
 
 
 TRAFFIC = [
@@ -74,9 +74,9 @@ def test_r_at_rest_on_the_ramp_falls_back(rtype: str, x: float, outer: tuple[Spe
 #: R at rest on the acceleration lane: t_r^normal = 0 and R accelerates from rest.
 AT_REST_ON_LANE = [
     (("CAT", 5, 0), (("CAV", -88, 18),), (), ("lc.direct", "gap.no_leader")),
-    (("CAV", 10, 0), (("CAV", -157, 26), ("CAT", -197, 26)), (("CAV", 46, 7),), ("cav.ramp_adjust",)),
-    (("CAT", 20, 0), (("CAT", -135, 18),), (), ("catcat.ramp_adjust",)),
-    (("CAT", 20, 0), (("CAV", -17, 21),), (("CAV", -12, 24),), ("lc.front_speeds", "gap.no_leader")),
+    (("CAV", 5, 0), (("CAV", -90, 20),), (), ("cav.ramp_adjust",)),
+    (("CAT", 10, 0), (("CAT", -40, 20), ("CAT", -80, 18)), (), ("catcat.ramp_adjust",)),
+    (("CAT", 0, 0), (("CAV", -120, 18),), (("CAV", -117, 24),), ("lc.front_speeds", "gap.no_leader")),
     (("CAT", 50, 0), (("CAV", -60, 22), ("CAV", -120, 22)), (), ("fallback",)),
     (("CAT", P.L_b, 0), (("CAV", -60, 22),), (), ("fallback",)),
 ]

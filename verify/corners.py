@@ -39,6 +39,7 @@ from .counterexample import NOT_WRITTEN, braking_scenario, braking_script, scena
 
 SPAN = Fraction(5, 100)
 SELECT_MS = 1_000  # budget of a query that also asks for §3.2.1 to pick p
+MOVING = 5  # m/s: the speed a scripted leader at least has when its braking starts
 AHEAD_MS = 3_000  # budget of a braking query that asks for the unplanned vehicle to lead
 
 
@@ -102,7 +103,10 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
                 # leader is the vehicle outside the plan (``counterexample.braking_script``).
                 u, w = by_id[free[0]], by_id[next(i for i in chk.pair if i != free[0])]  # type: ignore[union-attr]
                 lead = position_at(sar, u.traj, t) > position_at(sar, w.traj, t)
-                ahead.append((chk.obligation, chk.detail, chk.traffic, True, [base + [lead]], AHEAD_MS))
+                # and moving, so that braking is something it can do (the domain has traffic at rest)
+                moving = u.traj.v0 >= sar.num(MOVING)
+                ahead.append((chk.obligation, chk.detail, chk.traffic, True, [base + [lead, moving]],
+                              AHEAD_MS))
         for obligation, detail, traffic, timed, alts, ms in ahead + queries:
             key = (obligation, plan.path, traffic)
             blocks = blocked.setdefault(key, [])
