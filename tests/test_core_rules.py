@@ -109,13 +109,15 @@ def test_fallback_rule() -> None:
     x = z3.Real("x")
     solver = Solver([])
 
-    def rule(*conds: z3.BoolRef) -> str:
+    def rule(*conds: z3.BoolRef, ms: int = 500) -> str:
+        # A budget large enough that the wall-clock guard (20 x ms) never decides the easy
+        # queries on a loaded machine; the hard one gets a tiny one, so z3 gives up on it.
         pr = bare_path(exits=[Exit(f"ref.e{i}", (), (), c) for i, c in enumerate(conds)])
-        return rules.full(solver, pr, rules.Facts(pr, []), [], [x > 0], ms=5)[0]
+        return rules.full(solver, pr, rules.Facts(pr, []), [], [x > 0], ms=ms)[0]
 
     assert rule(x > -1) == "unsat"  # every violating state passes the check: none falls back
     assert rule(x > -1, x < 1) == "sat"  # x >= 1 fails the second check
-    assert rule(x > -1, z3.Not(z3.And(*hard()))) == "unknown"  # z3 gave up on an exit
+    assert rule(x > -1, z3.Not(z3.And(*hard())), ms=5) == "unknown"  # z3 gave up on an exit
 
 
 def test_closed_form_asserts_its_premise() -> None:
