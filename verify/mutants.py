@@ -95,8 +95,10 @@ CONTROLLER: tuple[Mutant, ...] = (
                       "lane-change paths R merges at a speed the formulas bound"),
     Mutant("safety.drop_lane_end", (_e(S_, "conditions", "drop", old="out.append(('lane.end'"),),
            (0,), "plan check forgets the end of the acceleration lane", "lane.end"),
-    Mutant("safety.drop_gaps", (_e(S_, "conditions", "drop", old="out.append((f'gap:"),),
-           (45,), "plan check forgets every gap", "gap.continuous: a held p closes on p-1"),
+    # Both appends: Room_ρ implies the gap, so dropping the gap check alone is equivalent.
+    Mutant("safety.drop_gaps", (_e(S_, "conditions", "drop", old="out.append((f'gap:"),
+                                _e(S_, "conditions", "drop", old="out.append((f'room:")),
+           (45,), "plan check forgets every gap and its room", "gap.continuous: a held p closes on p-1"),
     Mutant("safety.gap_length_follower",
            (_e(S_, "pair_holds", "sub", old="ar.num(P.types[lv.vtype].length)",
                new="ar.num(P.types[fv.vtype].length)"),),
