@@ -21,16 +21,14 @@ from fractions import Fraction
 from scenarios.errors import InputError
 from scenarios.replay import merge_state
 from scenarios.scenario import Scenario, validate
-from strategies.arith import FLOAT, ExactArith, Num, Undecided, Undefined
+from strategies.arith import FLOAT, ExactArith, Undecided, Undefined
 from strategies.controllers import decide_or_fallback, plan
-from strategies.kinematics import min_gap
 from strategies.params import DEFAULT, Params
-from strategies.plan import Plan
-from strategies.state import Neighbourhood, Vehicle
+from strategies.state import Vehicle
 
 from .core import recheck
 from .core.domain import Domain, Shape
-from .core.obligations import Check, checks, everyone, physical, position_at, speed_at
+from .core.obligations import checks, everyone, physical, position_at, speed_at
 
 LANES = {"R": "ramp", "p": "outer", "pm1": "outer", "pp1": "outer", "q": "inner", "qp1": "inner"}
 #: Seconds a braking scenario runs on after the scripted leader has stopped.
@@ -71,34 +69,6 @@ def size(values: dict[str, Fraction]) -> tuple[int, float]:
 
 # --------------------------------------------------------------------------------------
 # the violating instant of a timed check, exactly
-
-
-def failing_instant(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, chk: Check,
-                    t_hint: Fraction | None = None) -> Num | None:
-    """The earliest of the closed-form candidate instants of a timed check (``chk.interval``
-    set) at which it fails exactly, or None: the interval's start, ``t_hint``, and for
-    either order of the pair the worst instants of ``recheck`` — Room_ρ's
-    (``recheck.room_instants``) in the braking model, the gap's minimum in the constant one."""
-    lo, hi = chk.interval  # type: ignore[misc]
-    if hi is not None and not (ar.le(lo, hi) if chk.closed else ar.lt(lo, hi)):
-        return None
-    vs = {v.id: v for v in everyone(ar, phys, nb)[0]}
-    a, b = (vs[i] for i in chk.pair)  # type: ignore[union-attr]
-    ts: list[Num] = [lo] + ([ar.num(t_hint)] if t_hint is not None else [])
-    for lead, follow in ((a, b), (b, a)):
-        L = ar.num(P.types[lead.vtype].length)
-        if chk.traffic == "braking":
-            ts += recheck.room_instants(ar, P, lead, follow, L, lo, hi)
-        elif hi is not None:
-            ts.append(min_gap(ar, lead.traj, follow.traj, L, lo, hi)[1])
-    def within(t: Num) -> bool:
-        return ar.le(lo, t) and (hi is None or (ar.le(t, hi) if chk.closed else ar.lt(t, hi)))
-
-    inside = [t for t in ts if within(t)]
-    for t in sorted(set(inside), key=lambda t: t.mid()):
-        if not chk.holds(ar, t):
-            return t
-    return None
 
 
 # --------------------------------------------------------------------------------------
@@ -153,7 +123,7 @@ def braking_script(controller: str, shape: Shape, values: dict[str, Fraction], d
                     and c.obligation == obligation and c.detail == detail), None)
         if chk is None or chk.interval is None or chk.pair is None:
             return None, "no such braking check on the exact plan"
-        t = failing_instant(ar, P, phys, nb, chk, values.get("t"))
+        t = recheck.failing_instant(ar, P, phys, nb, chk, values.get("t"))
         if t is None:
             return None, "no instant where Room_rho fails exactly"
         vs = {v.id: v for v in everyone(ar, phys, nb)[0]}

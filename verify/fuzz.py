@@ -32,8 +32,8 @@ from .core import recheck
 from .core.domain import Domain, Shape, shapes
 from .core.engine import in_domain, state_names
 from .core.obligations import Check, checks, everyone, physical, position_at
-from .core.recheck import neighbourhood
-from .counterexample import braking_scenario, failing_instant, scenario
+from .core.recheck import failing_instant, neighbourhood
+from .counterexample import braking_scenario, scenario
 
 #: Hypothesis rounds; each finds (and shrinks) one new violation.
 ROUNDS = 16
@@ -76,7 +76,7 @@ class Violation:
 def violations(controller: str, shape: Shape, values: dict[str, Fraction], dom: Domain, P: Params
                ) -> list[Violation]:
     """Every obligation instance, in both traffic models, the exact run violates: commands
-    as planned, gaps on the physical plan (timed ones at ``counterexample.failing_instant``)."""
+    as planned, gaps on the physical plan (timed ones at ``recheck.failing_instant``)."""
     ar = ExactArith()
     try:
         plan = decide_or_fallback(ar, P, neighbourhood(shape, values, ar), controller)

@@ -76,34 +76,48 @@ def violation(controller: str, shape: Shape, values: dict[str, Fraction], dom: D
 
 def _timed(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, chk: Check, t_hint: Fraction | None
            ) -> Verdict:
-    """Look for a violating instant exactly: the solver's own t, and for either order of
-    the pair the closed-form worst instants on the interval — of the gap (constant model)
-    or of the two quadratics of Room_ρ on every piece pair (braking model)."""
+    """Look for a violating instant exactly (``failing_instant``) and report it."""
     lo, hi = chk.interval  # type: ignore[misc]
-
-    def inside(t: Fraction) -> bool:
-        return ar.le(lo, t) and (hi is None or (ar.le(t, hi) if chk.closed else ar.lt(t, hi)))
-
     if hi is not None and not (ar.le(lo, hi) if chk.closed else ar.lt(lo, hi)):
         return Verdict(False, note="the pair never shares the lane")
+    t = failing_instant(ar, P, phys, nb, chk, t_hint)
+    if t is None:
+        return Verdict(False, note="no violating instant found exactly")
     vs = {v.id: v for v in everyone(ar, phys, nb)[0]}
     a, b = (vs[i] for i in chk.pair)  # type: ignore[union-attr]
-    ts = [lo] + ([ar.num(t_hint)] if t_hint is not None else [])
+    if chk.traffic == "braking":
+        short = min(shortfall(ar, P, a, b, t), shortfall(ar, P, b, a, t))
+        return Verdict(True, short, f"Room_rho short by {short:.4f} m at t = {float(t):.3f} s")
+    worst = max(float(gap(ar, P, a, b, t)), float(gap(ar, P, b, a, t)))
+    return Verdict(True, float(P.S_safe) - worst, f"gap {worst:.4f} m at t = {float(t):.3f} s")
+
+
+def failing_instant(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, chk: Check,
+                    t_hint: Fraction | None = None) -> Num | None:
+    """The earliest instant of a timed check at which it fails exactly, or None, among the
+    closed-form candidates: the interval's start, ``t_hint`` (the solver's own t), and for
+    either order of the pair the worst instants — of the gap (constant model) or of the
+    two quadratics of Room_ρ on every piece pair (braking model)."""
+    lo, hi = chk.interval  # type: ignore[misc]
+    if hi is not None and not (ar.le(lo, hi) if chk.closed else ar.lt(lo, hi)):
+        return None
+    vs = {v.id: v for v in everyone(ar, phys, nb)[0]}
+    a, b = (vs[i] for i in chk.pair)  # type: ignore[union-attr]
+    ts: list[Num] = [lo] + ([ar.num(t_hint)] if t_hint is not None else [])
     for lead, follow in ((a, b), (b, a)):
         L = ar.num(P.types[lead.vtype].length)
         if chk.traffic == "braking":
             ts += room_instants(ar, P, lead, follow, L, lo, hi)
         elif hi is not None:
             ts.append(min_gap(ar, lead.traj, follow.traj, L, lo, hi)[1])
-    for t in (t for t in ts if inside(t)):
-        if chk.holds(ar, t):
-            continue
-        if chk.traffic == "braking":
-            short = min(shortfall(ar, P, a, b, t), shortfall(ar, P, b, a, t))
-            return Verdict(True, short, f"Room_rho short by {short:.4f} m at t = {float(t):.3f} s")
-        worst = max(float(gap(ar, P, a, b, t)), float(gap(ar, P, b, a, t)))
-        return Verdict(True, float(P.S_safe) - worst, f"gap {worst:.4f} m at t = {float(t):.3f} s")
-    return Verdict(False, note="no violating instant found exactly")
+
+    def inside(t: Num) -> bool:
+        return ar.le(lo, t) and (hi is None or (ar.le(t, hi) if chk.closed else ar.lt(t, hi)))
+
+    for t in sorted({t for t in ts if inside(t)}, key=lambda t: t.mid()):
+        if not chk.holds(ar, t):
+            return t
+    return None
 
 
 def room_instants(ar: ExactArith, P: Params, lead: VehiclePlan, follow: VehiclePlan, L: Num, lo: Num,
