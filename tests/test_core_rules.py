@@ -12,6 +12,7 @@ mutants applied and expects one of them to fail.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from fractions import Fraction as F
 
@@ -23,6 +24,7 @@ from strategies.plan import Plan, VehiclePlan
 from verify.core import rules
 from verify.core.domain import Domain, shapes
 from verify.core.engine import state_names
+from verify.core.obligations import Check
 from verify.core.recheck import violation
 from verify.core.symbolic import Exit, PathResult, SideCondition, SymArith
 from verify.search import Slicer, Solver, candidates
@@ -110,7 +112,7 @@ def test_fallback_rule() -> None:
     solver = Solver([])
 
     def rule(*conds: z3.BoolRef, ms: int = 500) -> str:
-        # A budget large enough that the wall-clock guard (20 x ms) never decides the easy
+        # A budget large enough that the wall-clock guard (3 x ms) never decides the easy
         # queries on a loaded machine; the hard one gets a tiny one, so z3 gives up on it.
         pr = bare_path(exits=[Exit(f"ref.e{i}", (), (), c) for i, c in enumerate(conds)])
         return rules.full(solver, pr, rules.Facts(pr, []), [], [x > 0], ms=ms)[0]
@@ -118,6 +120,38 @@ def test_fallback_rule() -> None:
     assert rule(x > -1) == "unsat"  # every violating state passes the check: none falls back
     assert rule(x > -1, x < 1) == "sat"  # x >= 1 fails the second check
     assert rule(x > -1, z3.Not(z3.And(*hard())), ms=5) == "unknown"  # z3 gave up on an exit
+
+
+def test_instantiated_needs_a_proof_that_implies() -> None:
+    """A weaker instance follows from a stronger one only if the stronger one was proved,
+    covers the weak instant and really implies it.  The gap here is 20 − t."""
+    sar = SymArith([])
+    solver = Solver([])
+
+    def at_least(s: int) -> Callable[[object, z3.ArithRef | None], z3.BoolRef]:
+        return lambda _a, t: z3.RealVal(s) <= 20 - t
+
+    strong = Check("gap.continuous", "outer:a~b", at_least(5), interval=(z3.RealVal(0), z3.RealVal(10)),
+                   pair=("a", "b"))
+
+    def instant(s: int, at: int, traffic: str = "braking") -> Check:
+        return Check("gap.merge", "outer:a~b", at_least(s), interval=(z3.RealVal(at), z3.RealVal(at)),
+                     pair=("a", "b"), traffic=traffic, closed=True)
+
+    def found(status: str) -> rules.Finding:
+        return rules.Finding("gap.continuous", ("cav.ramp_adjust",), SHAPE, "outer:a~b", status, 0.0)
+
+    proved = found("proved")
+    assert rules.instantiated(solver, sar, strong, proved, instant(3, 4)) == "unsat"  # 16 >= 3
+    assert rules.instantiated(solver, sar, strong, found("unknown"), instant(3, 4)) == "unknown"
+    assert rules.instantiated(solver, sar, strong, None, instant(3, 4)) == "unknown"
+    assert rules.instantiated(solver, sar, strong, proved, instant(18, 4)) == "sat"  # stronger than it
+    assert rules.instantiated(solver, sar, strong, proved, instant(5, 16)) == "sat"  # after its interval
+    # an untimed instance from an instant check (its instant), and not from an interval
+    point = instant(5, 4)
+    untimed = Check("gap.merge", "a~b", lambda _a, _t: z3.RealVal(4) <= 20 - z3.RealVal(4), pair=("a", "b"))
+    assert rules.instantiated(solver, sar, point, proved, untimed) == "unsat"
+    assert rules.instantiated(solver, sar, strong, proved, untimed) == "unknown"
 
 
 def test_closed_form_asserts_its_premise() -> None:

@@ -28,6 +28,7 @@ from .core.rules import Facts, ask, full
 from .core.symbolic import PathResult
 
 RLIMIT_PER_MS = 1_000  # z3 resource units per "millisecond" of budget: about a millisecond here
+WALL_FACTOR = 3  # the wall-clock guard, in budgets
 
 
 class Consts:
@@ -78,7 +79,7 @@ class Solver:
         ms = ms if ms is not None else self.short_ms if short else self.timeout_ms
         # The budget is z3's resource limit, not wall-clock time, so that the same inputs
         # give the same answers (and bytes) on a loaded machine too.
-        r, m = ask(self.domain, fs, ms * RLIMIT_PER_MS, 20 * ms, self.seed)
+        r, m = ask(self.domain, fs, ms * RLIMIT_PER_MS, WALL_FACTOR * ms, self.seed)
         if r == "unsat":
             self.cache[key] = (r, list(fs))
         return r, m
@@ -184,7 +185,9 @@ def hints(obligation: str, detail: str, traffic: str = "constant") -> set[str]:
     if obligation == "speed":
         return {"ref.plan.speed.merge"}
     if obligation == "lane.end":
-        return {"ref.plan.lane.end"}
+        # The plan check bounds x_merge + v_merge ρ + v_merge²/2b, which bounds x_merge
+        # only with v_merge ≥ 0: its speed check comes along.
+        return {"ref.plan.lane.end", "ref.plan.speed.merge"}
     if obligation in ("gap.continuous", "gap.merge", "gap.lane_change"):
         pair = detail.split(":")[-1]
         lane = {"gap.merge": "outer", "gap.lane_change": "inner"}.get(obligation) or detail.split(":")[0]
@@ -198,7 +201,7 @@ def hints(obligation: str, detail: str, traffic: str = "constant") -> set[str]:
 #: Escalating limits (ms) of ``tiered``: nlsat's time on these queries is erratic —
 #: a slice can time out where the whole path condition is refuted at once, and the
 #: other way round — so every query form gets a short try before any gets a long one.
-ROUNDS = (300, 2_000)
+ROUNDS = (500, 2_000)
 
 
 def tiered(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, viol: list[z3.BoolRef], hint: set[str],
@@ -213,8 +216,10 @@ def tiered(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, viol: list[
     slices = [g, sl.case_guards() + g] if g else [[], sl.case_guards()]
     queries = [sl.axioms_for(core + gs) + gs + extra_axioms for gs in slices]
     r, m = "unknown", None
-    for ms in ROUNDS:
-        for hyps in list(queries):
+    for k, ms in enumerate(ROUNDS):
+        # After the first round the richer slice goes first: z3 often refutes it at once
+        # where the bare check of the fact runs into a step nlsat does not meter.
+        for hyps in list(queries if k == 0 else queries[::-1]):
             r = facts.refute(solver, hyps, viol, ms=ms)
             if r == "unsat":
                 return r, None

@@ -35,7 +35,7 @@ from ..search import (
 )
 from .domain import Domain, Shape, symbolic_state
 from .obligations import Check, checks, everyone
-from .rules import Facts, Finding, closed_form, finish, full, in_domain
+from .rules import Facts, Finding, closed_form, finish, full, in_domain, instantiated
 from .symbolic import PathResult, SymArith, explore
 
 __all__ = ["RLIMIT_PER_MS", "ROUNDS", "Consts", "Finding", "Slicer", "Solver", "axioms_for", "candidates",
@@ -155,10 +155,18 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
                              r, m, candidates(m, names) if m is not None else (),
                              time.perf_counter() - t0)
         vehicles = {v.id: v for v in everyone(sar, plan, nb)[0]}
-        for chk in checks(sar, P, plan, nb, sar.num(dom.post_merge)):
+        proved: dict[tuple, tuple[Check, Finding]] = {}
+        for chk in strongest_first(checks(sar, P, plan, nb, sar.num(dom.post_merge))):
             if only is not None and chk.obligation not in only:
                 continue
             t0 = time.perf_counter()
+            strong = proved.get(stronger(chk)) if only is None else None
+            if strong is not None and instantiated(solver, sar, strong[0], strong[1], chk) == "unsat":
+                f = finish(controller, shape, dom, P, plan.path, chk.obligation, chk.detail, "unsat", None,
+                           (), time.perf_counter() - t0, chk.traffic)
+                proved[instance_key(chk)] = (chk, f)
+                yield f
+                continue
             hint = hints(chk.obligation, chk.detail, chk.traffic)
             if chk.interval is None:
                 r, m = tiered(solver, pr, facts, sl, [z3.Not(chk.holds(sar, None))], hint, sar.axioms,
@@ -166,6 +174,40 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
             else:
                 r, m = timed(solver, pr, facts, sl, vehicles, plan.order, chk, sar, hint, P, plan)
             names_t = names + (["t"] if chk.interval is not None else [])
-            yield finish(controller, shape, dom, P, plan.path, chk.obligation, chk.detail, r, m,
-                         candidates(m, names_t) if m is not None else (), time.perf_counter() - t0,
-                         chk.traffic)
+            f = finish(controller, shape, dom, P, plan.path, chk.obligation, chk.detail, r, m,
+                       candidates(m, names_t) if m is not None else (), time.perf_counter() - t0,
+                       chk.traffic)
+            proved[instance_key(chk)] = (chk, f)
+            yield f
+
+
+#: Which instances imply which on one path: gap.continuous in the braking model (Room_ρ
+#: for every t) first, since Room_ρ ⇒ gap ≥ S_safe and from the merge (lane-change)
+#: instant on it covers gap.merge (gap.lane_change); then the constant model and the
+#: instant checks.  ``rules.instantiated`` decides whether an implication really holds.
+ORDER = {("gap.continuous", "braking"): 0, ("gap.continuous", "constant"): 1}
+INSTANT_LANE = {"gap.merge": "outer", "gap.lane_change": "inner"}
+
+
+def strongest_first(chks: list[Check]) -> list[Check]:
+    return sorted(chks, key=lambda c: ORDER.get((c.obligation, c.traffic), 2 + (c.traffic == "constant")))
+
+
+def instance_key(chk: Check) -> tuple:
+    """An instance by what it is about: the obligation, the model, the lane, the pair."""
+    if chk.pair is None:
+        return (chk.obligation, chk.detail)
+    lane = INSTANT_LANE.get(chk.obligation) or chk.detail.split(":")[0]
+    return (chk.obligation, chk.traffic, lane, frozenset(chk.pair))
+
+
+def stronger(chk: Check) -> tuple | None:
+    """The key of the instance that may imply ``chk`` (``rules.instantiated``)."""
+    if chk.pair is None or not chk.obligation.startswith("gap."):
+        return None
+    _, traffic, lane, pair = instance_key(chk)
+    if chk.obligation == "gap.continuous":
+        return ("gap.continuous", "braking", lane, pair) if traffic == "constant" else None
+    if traffic == "braking":
+        return ("gap.continuous", "braking", lane, pair)
+    return (chk.obligation, "braking", lane, pair)

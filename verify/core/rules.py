@@ -16,6 +16,7 @@ hand in is checked here first:
 * ``full`` — the whole path condition; on the unconditional fallback path (explored
   over the whole domain) a model must also fail one of the checks leading there;
 * ``closed_form`` — the closed-form proof of a gap, with its premise asserted;
+* ``instantiated`` — a weaker instance from a proved stronger one of the same path;
 * ``finish`` — the status of one obligation instance.
 """
 
@@ -39,6 +40,7 @@ from strategies.shield import room_ge
 from . import recheck
 from .domain import Domain, Shape
 from .domain import conditions as domain_conditions
+from .obligations import Check
 from .symbolic import PathResult, SymArith
 
 
@@ -195,6 +197,36 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
                                 ms=ms) == "unsat" for gs, ms, ax in tries):
             return "unknown", None
     return "unsat", None
+
+
+def interval_of(chk: Check, t: z3.ArithRef) -> list[z3.BoolRef]:
+    """t in a timed check's interval, as ``engine.timed`` states it (t ≥ 0 too)."""
+    lo, hi = chk.interval  # type: ignore[misc]
+    return [t >= lo, t >= 0] + ([] if hi is None else [t <= hi] if chk.closed else [t < hi])
+
+
+def instantiated(checker: Checker, sar: SymArith, strong: Check, proved: Finding | None, weak: Check
+                 ) -> str:
+    """A weaker instance from a stronger one proved on the same path (same terms).
+
+    ``strong`` holds at every t of its interval — its finding ``proved`` says so — so it
+    holds at the weak instance's instants: its own free t (timed) or, for an untimed weak
+    instance, the instant of an instant-check ``strong`` (lo = hi).  Asked: the weak
+    violation together with that instance of ``strong`` is unsat.  With no hypothesis
+    of the path at all — the implication is between the two predicates (Room_ρ ⇒ gap ≥
+    S_safe; gap.continuous from the merge instant on ⇒ gap.merge) — so unsat is final.
+    Anything else is "unknown": the weak instance is then discharged on its own."""
+    if proved is None or proved.status != "proved" or strong.interval is None:
+        return "unknown"
+    if weak.interval is not None:
+        t = z3.FreshReal("t_inst")
+        goal = interval_of(weak, t) + [z3.Not(weak.holds(sar, t))]
+    elif strong.closed and strong.interval[1] is not None and strong.interval[0].eq(strong.interval[1]):
+        t, goal = strong.interval[0], [z3.Not(weak.holds(sar, None))]
+    else:
+        return "unknown"
+    premise = z3.Implies(z3.And(*interval_of(strong, t)), strong.holds(sar, t))
+    return checker.check(sar.axioms + goal + [premise])[0]
 
 
 def in_domain(shape: Shape, dom: Domain, P: Params, values: dict[str, Fraction]) -> bool:
