@@ -16,18 +16,22 @@ Rules for code written against an ``Arith``:
   ``ar.num``; division and square root go through ``ar.div`` / ``ar.sqrt``;
 * comparisons (``ar.lt`` …) return the arithmetic's *boolean* (a Python bool or a
   z3 BoolRef), combined with ``ar.and_`` / ``ar.or_`` / ``ar.not_``;
-* Python control flow may only branch on ``ar.decide(b, label)``.
+* Python control flow may only branch on ``ar.decide(b, label)``;
+* ``ar.cached(key, build)`` may hand back an earlier ``build()`` of the same key (the z3
+  arithmetic memoises; the concrete ones build): only for branch-free builds.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 from math import isqrt
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 Num = Any  # float | Interval | z3.ArithRef — kept opaque on purpose
 Bool = Any  # bool | z3.BoolRef
+T = TypeVar("T")
 
 
 class Undefined(ArithmeticError):
@@ -56,6 +60,7 @@ class Arith(Protocol):
     def not_(self, b: Bool) -> Bool: ...
     def ite(self, b: Bool, x: Num, y: Num) -> Num: ...
     def decide(self, b: Bool, label: str) -> bool: ...
+    def cached(self, key: tuple, build: Callable[[], T]) -> T: ...
 
 
 class _Concrete:
@@ -90,6 +95,9 @@ class _Concrete:
 
     def decide(self, b: bool, label: str) -> bool:
         return bool(b)
+
+    def cached(self, key: tuple, build: Callable[[], T]) -> T:
+        return build()
 
     def pick(self, lo: Num, hi: Num, choice: Num, eq: str) -> Num:
         """Choose ``choice`` from [lo, hi]; an empty interval is ``Undefined``."""

@@ -53,6 +53,9 @@ class Trajectory:
 
     def pieces(self, ar: Arith) -> list[Piece]:
         """The unclamped pieces, states carried across breakpoints (no branching)."""
+        return ar.cached(("pieces", self), lambda: self.build_pieces(ar))
+
+    def build_pieces(self, ar: Arith) -> list[Piece]:
         out: list[Piece] = []
         x, v = self.x0, self.v0
         half = ar.num(Fraction(1, 2))

@@ -62,6 +62,10 @@ class Check:
 
 def _at(ar: Arith, traj: Trajectory, t: Num, speed: bool) -> Num:
     """Position (or speed) at t as nested ``ite`` over the pieces: branch-free."""
+    return ar.cached(("at", traj, t, speed), lambda: _build_at(ar, traj, t, speed))
+
+
+def _build_at(ar: Arith, traj: Trajectory, t: Num, speed: bool) -> Num:
     ps = traj.pieces(ar)
     out = ps[-1].speed(ar, t) if speed else ps[-1].position(ar, t)
     for p in reversed(ps[:-1]):

@@ -189,10 +189,10 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
         # Quick tries only: with the guard's own terms this is easy when it works at all.
         # The interval containment is order reasoning over the same terms: first without
         # any definitions at all (fewer hypotheses, so its unsat is as final).
-        # Room_ρ's quadratics carry squared speeds: its closed form gets four times the budget.
+        # Room_ρ's quadratics carry squared speeds: its closed form gets more budget.
         k = 4 if room else 1
-        tries = ([([], 500 * k, False)] if bare else []) + [(g, 500 * k, True),
-                                                            (sl.case_guards() + g, 1_000 * k, True)]
+        tries = ([([], 500, False)] if bare else []) + [(g, 500, True),
+                                                        (sl.case_guards() + g, 1_000 * k, True)]
         if not any(facts.refute(checker, (sl.axioms_for(core + gs) if ax else []) + gs + sar.axioms, goal,
                                 ms=ms) == "unsat" for gs, ms, ax in tries):
             return "unknown", None

@@ -58,6 +58,20 @@ class SymArith:
         self.oracle = oracle
         self.tag = tag  # keeps fresh names of separate explorations apart
         self._n = 0
+        # ``cached``: the same terms are built again and again (a trajectory's pieces, its
+        # position at the obligation's t); z3 would hash-cons them, but building costs.
+        self.memo: dict[tuple, tuple[tuple, Any]] = {}
+
+    def cached(self, key: tuple, build: Callable[[], Any]) -> Any:
+        """``build()`` once per key of this arithmetic.  Objects in the key count by
+        identity (z3 terms by their id); the memo keeps them alive, so no id is reused.
+        Only for branch-free builds: a cached ``decide`` would not be recorded again."""
+        k = tuple(x.get_id() if isinstance(x, z3.AstRef) else x if isinstance(x, (str, int, bool))
+                  else id(x) for x in key)
+        hit = self.memo.get(k)
+        if hit is None:
+            hit = self.memo[k] = (key, build())
+        return hit[1]
 
     # numbers ----------------------------------------------------------------------
     def num(self, x: int | Fraction | str) -> z3.ArithRef:
