@@ -19,11 +19,13 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib.metadata
+import math
 import os
 import shutil
 import subprocess
 import tempfile
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
 from strategies.params import DEFAULT, Params
@@ -127,6 +129,14 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
+def float_at_most(x: Fraction) -> float:
+    """The largest float ≤ x.  SUMO's speeds are floats; float(v_max) rounds 250/9 up,
+    and a vehicle at that speed is outside the proofs' domain (v ≤ v_max, exactly), so
+    every speed cap handed to SUMO rounds down."""
+    f = float(x)
+    return f if Fraction(f) <= x else math.nextafter(f, -math.inf)
+
+
 def network_xml(P: Params = DEFAULT) -> dict[str, str]:
     """The plain-XML inputs (file name -> text) of the network for ``P``."""
     g = geometry(P)
@@ -143,7 +153,7 @@ def network_xml(P: Params = DEFAULT) -> dict[str, str]:
     node_lines = [
         f'    <node id="{nid}" x="{_num(x)}" y="{_num(y)}" type="priority"/>' for nid, (x, y) in nodes.items()
     ]
-    vmax, vramp = _num(float(P.v_max)), _num(float(P.v_ramp))
+    vmax, vramp = _num(float_at_most(P.v_max)), _num(float_at_most(P.v_ramp))
     # The inner lane admits CAVs only (SPEC §3.3): CAT is vClass truck.
     inner = '        <lane index="{i}" disallow="truck"/>'
     edges = [

@@ -14,7 +14,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from scenarios.network import Geometry, build_network, geometry
+from scenarios.network import Geometry, build_network, float_at_most, geometry
 from scenarios.replay_metrics import Metrics, rounded
 from scenarios.replay_result import result
 from scenarios.replay_script import Scripts
@@ -107,7 +107,7 @@ class _Run:
         self.plan_override, self.observe = plan_override, observe
         self.veh_api = libsumo.vehicle
         self.dt = float(P.step)
-        self.v_max = float(P.v_max)
+        self.v_max = float_at_most(P.v_max)
         self.vtypes = {v.id: v.type for v in scn.vehicles}
         lengths = {v.id: float(P.types[v.type].length) for v in scn.vehicles}
         self.m = Metrics(

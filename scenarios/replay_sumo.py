@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, Self
 from xml.sax.saxutils import quoteattr
 
-from scenarios.network import Geometry
+from scenarios.network import Geometry, float_at_most
 from scenarios.scenario import Scenario
 from strategies.params import Params
 
@@ -62,7 +62,7 @@ def routes_xml(scn: Scenario, P: Params, geo: Geometry) -> str:
         lines.append(
             f'    <vType id="{name}" vClass="{VCLASS.get(name, "passenger")}" length="{float(vt.length)!r}" '
             f'accel="{float(vt.accel)!r}" decel="{float(vt.decel)!r}" '
-            f'emergencyDecel="{EMERGENCY_DECEL.get(name, 9.0)!r}" maxSpeed="{float(P.v_max)!r}" '
+            f'emergencyDecel="{EMERGENCY_DECEL.get(name, 9.0)!r}" maxSpeed="{float_at_most(P.v_max)!r}" '
             f'speedFactor="1" speedDev="0" carFollowModel="IDM" minGap="{float(P.idm_min_gap)!r}" '
             f'tau="{float(P.idm_tau)!r}" laneChangeModel="LC2013" lcStrategic="{float(P.lc_strategic)!r}" '
             f'lcCooperative="{float(P.lc_cooperative)!r}" lcSpeedGain="{float(P.lc_speed_gain)!r}" '

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from concurrent.futures import ThreadPoolExecutor
+from fractions import Fraction
 from pathlib import Path
 
 import pytest
 
-from scenarios.network import build_network, geometry
+from scenarios.network import build_network, float_at_most, geometry
+from scenarios.replay_sumo import routes_xml
+from scenarios.scenario import load
 from strategies.params import DEFAULT
 
 SAMPLES = [
@@ -101,3 +105,17 @@ def test_override_and_atomic_build(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     finally:
         if started:
             libsumo.close()
+
+
+def test_speed_caps_round_down() -> None:
+    """float(250/9) is above v_max: every vType's maxSpeed is the float just below (a
+    vehicle at it stays inside the domain, v <= v_max exactly).  netconvert writes the
+    lane limit as 27.78, so the vType's cap is the one that binds."""
+    v = DEFAULT.v_max
+    f = float_at_most(v)
+    assert Fraction(f) <= v < Fraction(math.nextafter(f, math.inf))
+    assert Fraction(float(v)) > v  # the rounding that sent experiment decisions out of the domain
+    assert float_at_most(Fraction(25)) == 25.0
+    scn = load(Path(__file__).resolve().parent.parent / "scenarios" / "corpus" / "adjust-p.json")
+    xml = routes_xml(scn, DEFAULT, geometry(DEFAULT))
+    assert f'maxSpeed="{f!r}"' in xml and f'maxSpeed="{float(v)!r}"' not in xml

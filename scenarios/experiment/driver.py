@@ -25,7 +25,7 @@ from scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
 from scenarios.experiment.plans import HOLD_MAX, RELEASE_AFTER, Active, compatible, last_time
 from scenarios.experiment.shielding import Move, Shield
 from scenarios.experiment.stats import ControlStats
-from scenarios.network import Geometry
+from scenarios.network import Geometry, float_at_most
 from scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
 from scenarios.replay_sumo import LANE, POS, SPEED, Results
 from scenarios.replay_tracks import Track, complete_lane_change, tracks
@@ -39,7 +39,7 @@ class Preemptive:
 
     def __init__(self, P: Params, geo: Geometry, vtypes: dict[str, str], lane_map: LaneMap) -> None:
         self.P, self.geo, self.vtypes, self.lane_map = P, geo, vtypes, lane_map
-        self.v_max, self.dt, self.S = float(P.v_max), float(P.step), float(P.S_safe)
+        self.v_max, self.dt, self.S = float_at_most(P.v_max), float(P.step), float(P.S_safe)
         self.length = {k: float(v.length) for k, v in P.types.items()}
         self.decel = {k: float(v.decel) for k, v in P.types.items()}
         self.accel = {k: float(v.accel) for k, v in P.types.items()}
