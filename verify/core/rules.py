@@ -219,7 +219,9 @@ def instantiated(checker: Checker, sar: SymArith, strong: Check, proved: Finding
     if proved is None or proved.status != "proved" or strong.interval is None:
         return "unknown"
     if weak.interval is not None:
-        t = z3.FreshReal("t_inst")
+        # The obligations' own t (``engine.timed``): a free variable here as there, and the
+        # terms built at it for the strong instance's proof are built once.
+        t = z3.Real("t")
         goal = interval_of(weak, t) + [z3.Not(weak.holds(sar, t))]
     elif strong.closed and strong.interval[1] is not None and strong.interval[0].eq(strong.interval[1]):
         t, goal = strong.interval[0], [z3.Not(weak.holds(sar, None))]
