@@ -155,16 +155,16 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
                              r, m, candidates(m, names) if m is not None else (),
                              time.perf_counter() - t0)
         vehicles = {v.id: v for v in everyone(sar, plan, nb)[0]}
-        proved: dict[tuple, tuple[Check, Finding]] = {}
+        done: dict[tuple, tuple[Check, Finding]] = {}  # this path's findings, by instance
         for chk in strongest_first(checks(sar, P, plan, nb, sar.num(dom.post_merge))):
             if only is not None and chk.obligation not in only:
                 continue
             t0 = time.perf_counter()
-            strong = proved.get(stronger(chk)) if only is None else None
+            strong = done.get(stronger(chk)) if only is None else None
             if strong is not None and instantiated(solver, sar, strong[0], strong[1], chk) == "unsat":
                 f = finish(controller, shape, dom, P, plan.path, chk.obligation, chk.detail, "unsat", None,
                            (), time.perf_counter() - t0, chk.traffic)
-                proved[instance_key(chk)] = (chk, f)
+                done[instance_key(chk)] = (chk, f)
                 yield f
                 continue
             hint = hints(chk.obligation, chk.detail, chk.traffic)
@@ -177,7 +177,7 @@ def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Param
             f = finish(controller, shape, dom, P, plan.path, chk.obligation, chk.detail, r, m,
                        candidates(m, names_t) if m is not None else (), time.perf_counter() - t0,
                        chk.traffic)
-            proved[instance_key(chk)] = (chk, f)
+            done[instance_key(chk)] = (chk, f)
             yield f
 
 

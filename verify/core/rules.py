@@ -228,7 +228,9 @@ def instantiated(checker: Checker, sar: SymArith, strong: Check, proved: Finding
     else:
         return "unknown"
     premise = z3.Implies(z3.And(*interval_of(strong, t)), strong.holds(sar, t))
-    return checker.check(sar.axioms + goal + [premise])[0]
+    # A short budget: the implication is structural when it holds (a few ms here); a
+    # long try would only delay the ordinary search.
+    return checker.check(sar.axioms + goal + [premise], short=True)[0]
 
 
 def in_domain(shape: Shape, dom: Domain, P: Params, values: dict[str, Fraction]) -> bool:
