@@ -23,10 +23,10 @@ from .plan import Plan, VehiclePlan
 from .shield import room_spacing
 from .state import Neighbourhood, Vehicle, ramp_arrival, reaches, t_normal
 
-#: SPEC §2 case ids, in the order reports list them (``gap.accept`` is not built yet).
+#: SPEC §2 case ids, in the order reports list them (``gap.accept``: ``strategies.accept``).
 CASE_IDS = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader", "gap.lead_accel",
             "gap.follow_decel", "gap.both", "adjust.p", "ramp.adjust", "ramp.follow_decel",
-            "catcat.ramp_adjust", "cav.ramp_adjust", "fallback")
+            "catcat.ramp_adjust", "cav.ramp_adjust", "gap.accept", "fallback")
 
 
 class Infeasible(Exception):

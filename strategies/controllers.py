@@ -6,25 +6,29 @@ explore; ``plan`` runs it over the §3.2.1 candidates of a whole traffic state.
 
 from __future__ import annotations
 
+from .accept import accept, wait_at
 from .arith import FLOAT, Arith, Undefined
 from .cases import Ctx, Infeasible, plan_for
 from .kinematics import Trajectory
 from .params import DEFAULT, Params
 from .plan import Plan, VehiclePlan
-from .safety import conditions, traffic_conditions
-from .state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
+from .safety import PLAN_CHECK, conditions, traffic_conditions
+from .state import MergeState, Neighbourhood, Vehicle, candidates, gaps, neighbourhood
 
 CONTROLLERS = ("paper", "reference")
-PLAN_CHECK = "plan."  # prefix of the names of the checks on a finished plan (``safety``)
+__all__ = ["CONTROLLERS", "PLAN_CHECK", "decide", "decide_or_fallback", "fallback", "plan"]
 
 
 def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan | None:
     """The plan for cooperative vehicle p, or None when ``reference`` finds no feasible
     case path with this p.  ``paper`` always commits (an undefined formula gives a plan
-    with ``feasible`` False and no vehicles)."""
+    with ``feasible`` False and no vehicles).  A neighbourhood without p is a gap of the
+    outer lane (``state.gap``): ``gap.accept``, reference's only."""
     x = Ctx(ar, P, controller)
     try:
-        plan = plan_for(x, nb)
+        if nb.p is None and not x.sound:
+            raise ValueError("gap.accept is reference's only (SPEC §2)")
+        plan = accept(x, nb) if nb.p is None else plan_for(x, nb)
         for name, cond in conditions(ar, P, plan):  # one guard each: proofs slice by name
             x.require(cond, PLAN_CHECK + name)
         return plan
@@ -36,11 +40,11 @@ def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan | N
 
 def fallback(ar: Arith, P: Params, R: Vehicle, controller: str = "reference") -> Plan:
     """``fallback``: R never forces its way in.  It keeps its speed, then brakes at the
-    comfortable ``P.fallback_decel`` so as to rest ``P.fallback_stop`` before the end of
-    the acceleration lane (harder, up to its maximum, if it is already too close), and is
-    re-planned later: the replay and the experiment ask again every second."""
+    comfortable ``P.fallback_decel`` so as to rest where gap.accept can still start from
+    rest (``accept.wait_at``; harder, up to its maximum, if it is already too close), and
+    is re-planned later: the replay and the experiment ask again every second."""
     zero = ar.num(0)
-    x_stop = ar.num(P.L_b - P.fallback_stop)
+    x_stop = ar.num(wait_at(P, R.vtype))
     if not ar.decide(ar.lt(zero, R.v), "fallback.moving"):
         traj = Trajectory.constant(ar, R.x, R.v)
     else:
@@ -72,15 +76,17 @@ def plan(state: MergeState, controller: str, P: Params = DEFAULT, ar: Arith = FL
     the candidates in the same order and takes the first plan that is feasible for its
     neighbourhood (``decide``, what the shape proofs explore) and keeps the check spacing
     to every other vehicle of the state (``safety.traffic_conditions``, the pair lemma's
-    premise), else ``fallback``.  No vehicle of ``state.fixed`` is ever p.
+    premise); if none does, the gaps of the outer lane front to back (``gap.accept``,
+    the same two checks), else ``fallback``.  No vehicle of ``state.fixed`` is ever p.
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}")
     cands = [p for p in candidates(ar, P, state) if p.id not in state.fixed]
-    if not cands:
+    if not cands and controller == "paper":
         return Plan(controller, (), False, note="no mainline vehicle to cooperate with")
-    for p in cands if controller == "reference" else cands[:1]:
-        result = decide(ar, P, neighbourhood(state, p), controller)
+    tries = [neighbourhood(state, p) for p in (cands if controller == "reference" else cands[:1])]
+    for nb in tries + (gaps(state) if controller == "reference" else []):
+        result = decide(ar, P, nb, controller)
         if result is None:
             continue
         if controller == "reference" and not all(c for _, c in traffic_conditions(ar, P, result, state)):

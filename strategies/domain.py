@@ -13,7 +13,7 @@ from fractions import Fraction as F
 from .arith import Arith, Bool, ExactArith, Num, Undecided
 from .params import DEFAULT, Params
 from .safety import recoverable
-from .state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
+from .state import MergeState, Neighbourhood, Vehicle, candidates, gaps, neighbourhood
 
 
 @dataclass(frozen=True)
@@ -83,11 +83,15 @@ def conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -
     # R can still stop before the end of the acceleration lane at its decel (issue 9 §4).
     b2 = 2 * P.types[R.vtype].decel
     cs.append(ar.le(R.x * ar.num(b2) + R.v * R.v, ar.num(b2 * P.L_b)))
-    for v in (p, pm1, pp1, q, qp1):
+    for v in (p, pm1, pp1, q, qp1):  # p None: a gap of gap.accept, pm1 ahead of pp1
         if v is not None:
             cs += rng(v.x, *dom.main_x) + rng(v.v, *dom.main_v)
             # its body on the mainline, as a scenario file must place it (SPEC §4)
             cs.append(ar.ge(v.x - ar.num(P.types[v.vtype].length), ar.num(P.main_start)))
+    if p is None:
+        if pm1 is not None and pp1 is not None:
+            cs += apart(ar, P, pm1, pp1)
+        return cs
     if pm1 is not None:
         cs += apart(ar, P, pm1, p)
     if pp1 is not None:
@@ -131,7 +135,7 @@ def in_domain(state: MergeState, P: Params = DEFAULT, dom: Domain | None = None)
     try:
         if not all(state_conditions(ar, st, P)):
             return False
-        return all(all(conditions(ar, neighbourhood(st, p), dom, P))
-                   for p in candidates(ar, P, st) if p.id not in st.fixed)
+        tried = [neighbourhood(st, p) for p in candidates(ar, P, st) if p.id not in st.fixed] + gaps(st)
+        return all(all(conditions(ar, nb, dom, P)) for nb in tried)
     except (Undecided, ArithmeticError):
         return False

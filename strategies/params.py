@@ -64,7 +64,8 @@ class Params:
     # How long after t_merge a plan keeps its vehicles; then they return to their own
     # driving (IDM).  The proofs' post-merge horizon (``verify.core.domain.Domain``).
     plan_hold: F = F(30)
-    # ``fallback``: R brakes at this comfortable rate to rest ``fallback_stop`` m before L_b.
+    # ``fallback``: R brakes at this comfortable rate to rest ``fallback_stop`` m before the
+    # last point from which gap.accept can start from rest (``strategies.accept.wait_at``).
     fallback_decel: F = F(1)
     fallback_stop: F = F(10)
     types: dict[str, VehicleType] = field(default_factory=lambda: dict(TYPES))

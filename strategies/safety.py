@@ -13,7 +13,10 @@ from .kinematics import Trajectory, common, gaps_hold
 from .params import Params
 from .plan import Plan, VehiclePlan
 from .shield import rooms_hold
-from .state import MergeState
+from .state import MergeState, Vehicle
+
+#: Prefix of the names of the checks on a finished plan (the proofs slice by it).
+PLAN_CHECK = "plan."
 
 
 def horizon(ar: Arith, P: Params, plan: Plan) -> Num | None:
@@ -94,12 +97,10 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
     return out
 
 
-def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
-               H: Num | None, room: bool = False) -> Bool:
-    """``fv`` keeps the check spacing behind ``lv`` wherever both are in ``lane`` until H
-    (None: for good), in closed form; a vehicle outside the plan is in ``lane`` throughout.
-    ``room``: and Room_ρ of ``fv`` at that spacing (``shield.rooms_hold``, the braking
-    model's plan-time condition)."""
+def pair_interval(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
+                  H: Num | None) -> tuple[Num, Num | None]:
+    """Where both are in ``lane``, until H (None: for good); a vehicle outside the plan is
+    in ``lane`` throughout.  The interval of ``pair_holds`` (and of the proofs' closed form)."""
     def occ(v: VehiclePlan) -> tuple[Num, Num | None]:
         if v.id not in plan.ids:
             return (ar.num(0), None)
@@ -111,6 +112,16 @@ def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePla
     lo, hi = common(ar, *occ(lv), *occ(fv))
     if H is not None:
         hi = H if hi is None else ar.min(hi, H)
+    return lo, hi
+
+
+def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
+               H: Num | None, room: bool = False) -> Bool:
+    """``fv`` keeps the check spacing behind ``lv`` wherever both are in ``lane`` until H
+    (None: for good), in closed form; a vehicle outside the plan is in ``lane`` throughout.
+    ``room``: and Room_ρ of ``fv`` at that spacing (``shield.rooms_hold``, the braking
+    model's plan-time condition)."""
+    lo, hi = pair_interval(ar, P, plan, lv, fv, lane, H)
     L = ar.num(P.types[lv.vtype].length)
     if room:
         ok = rooms_hold(ar, P, lv.traj, fv.traj, L, lo, hi, fv.vtype, lv.vtype, None, check_spacing(ar, P))
@@ -128,11 +139,31 @@ def handover(ar: Arith, P: Params, lv: VehiclePlan, fv: VehiclePlan, H: Num) -> 
     return recoverable(ar, P, gap, vf - vl, ar.num(P.types[fv.vtype].decel))
 
 
+def outside(ar: Arith, u: Vehicle, lane: str) -> VehiclePlan:
+    """A vehicle the plan leaves out, as the constant model predicts it: its lane, its speed."""
+    return VehiclePlan(u.id, u.vtype, lane, Trajectory.constant(ar, u.x, u.v))
+
+
+def traffic_pair(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
+                 H: Num | None, vp: VehiclePlan) -> list[tuple[str, Bool]]:
+    """``fv`` behind ``lv`` in ``lane``, one of them the planned ``vp`` and the other outside
+    the plan: until the hand-over H only (traffic outside the plan is IDM's afterwards),
+    the gap (constant model) and the follower's Room_ρ (braking model; an unplanned
+    follower's own, the responsible driver of SPEC §7), and at H the pair recoverable
+    (the domain's initial condition) if ``vp`` is still in the lane then."""
+    pair = f"{lane}:{fv.id}->{lv.id}"
+    out = [(f"gap:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H)),
+           (f"room:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H, room=True))]
+    if H is not None and stays(vp, lane):
+        out.append((f"handover:{pair}", handover(ar, P, lv, fv, H)))
+    return out
+
+
 def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> list[tuple[str, Bool]]:
     """The plan against the whole state: every planned vehicle against every vehicle the
-    plan leaves out that shares a lane with it (at its speed, in its lane: the constant
-    model), ahead or behind — whichever is ahead at the start of their common interval,
-    the gap check includes that instant, so one of the two orders must hold throughout.
+    plan leaves out that shares a lane with it (``traffic_pair``), ahead or behind —
+    whichever is ahead at the start of their common interval, the gap check includes
+    that instant, so one of the two orders must hold throughout.
     A plan that includes a vehicle no plan may include (``state.fixed``) fails."""
     planned = set(plan.ids)
     out: list[tuple[str, Bool]] = [(f"fixed:{v}", False) for v in sorted(planned & state.fixed)]
@@ -145,17 +176,9 @@ def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> l
             for u in traffic:
                 if u.id in planned:
                     continue
-                up = VehiclePlan(u.id, u.vtype, lane, Trajectory.constant(ar, u.x, u.v))
-                # Until the hand-over H only: traffic outside the plan is IDM's afterwards,
-                # and the pair must be recoverable then (the domain's initial condition).
-                # Either order: the gap (constant model) and the follower's Room_ρ (braking
-                # model; an unplanned follower's own, the responsible driver of SPEC §7).
-                ahead = [ar.and_(pair_holds(ar, P, plan, lv, fv, lane, H),
-                                 pair_holds(ar, P, plan, lv, fv, lane, H, room=True))
+                up = outside(ar, u, lane)
+                ahead = [ar.and_(*[c for _, c in traffic_pair(ar, P, plan, lv, fv, lane, H, vp)])
                          for lv, fv in ((up, vp), (vp, up))]
-                if H is not None and stays(vp, lane):
-                    ahead = [ar.and_(ahead[0], handover(ar, P, up, vp, H)),
-                             ar.and_(ahead[1], handover(ar, P, vp, up, H))]
                 out.append((f"traffic:{lane}:{vp.id}~{u.id}", ar.or_(*ahead)))
     return out
 

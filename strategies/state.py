@@ -34,14 +34,30 @@ class MergeState:
 @dataclass(frozen=True)
 class Neighbourhood:
     """The vehicles one merge coordinates (Fig. 2, 5, 6): p with outer-lane leader
-    p−1 and follower p+1, and the inner-lane vehicles q (ahead of p) and q+1 (behind)."""
+    p−1 and follower p+1, and the inner-lane vehicles q (ahead of p) and q+1 (behind).
+
+    Without p (``gap``) it is the gap of ``gap.accept`` (SPEC §2): R with the outer-lane
+    vehicles that would lead (``pm1``) and follow (``pp1``) it after its merge, either
+    or both absent, and no inner-lane vehicle."""
 
     R: Vehicle
-    p: Vehicle
+    p: Vehicle | None
     pm1: Vehicle | None
     pp1: Vehicle | None
     q: Vehicle | None
     qp1: Vehicle | None
+
+
+def gap(R: Vehicle, lead: Vehicle | None, follow: Vehicle | None) -> Neighbourhood:
+    """The neighbourhood of ``gap.accept``: R between ``lead`` and ``follow`` (outer lane)."""
+    return Neighbourhood(R, None, lead, follow, None, None)
+
+
+def gaps(state: MergeState) -> list[Neighbourhood]:
+    """Every gap of the outer lane, front to back: before the first vehicle, between
+    each two, after the last; one empty gap on an empty lane."""
+    row: list[Vehicle | None] = [None, *sorted(state.outer, key=lambda v: (-float(v.x), v.id)), None]
+    return [gap(state.R, a, b) for a, b in zip(row, row[1:], strict=False)]
 
 
 def t_normal(ar: Arith, R: Vehicle) -> Num:

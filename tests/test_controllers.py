@@ -16,11 +16,12 @@ import pytest
 
 from scenarios.replay import merge_state
 from scenarios.scenario import Scenario, load
+from strategies.accept import wait_at
 from strategies.arith import FLOAT, ExactArith, Interval
 from strategies.cases import Ctx, plan_for
 from strategies.controllers import fallback, plan
 from strategies.params import DEFAULT as P
-from strategies.safety import failing
+from strategies.safety import failing, traffic_conditions
 from strategies.shield import room_spacing
 from strategies.state import MergeState, Vehicle, candidates, neighbourhood, ramp_arrival
 
@@ -35,7 +36,8 @@ PATHS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "catcat-ramp-adjust-follow-decel": (("catcat.ramp_adjust", "ramp.follow_decel"), ("catcat.ramp_adjust",)),
     "cav-ramp-adjust": (("cav.ramp_adjust",), ("cav.ramp_adjust",)),
     "cav-ramp-adjust-follow-decel": (("cav.ramp_adjust", "ramp.follow_decel"), ("cav.ramp_adjust",)),
-    "fallback": (("fallback",), (LC, NL)),
+    "fallback": (("fallback",), ("ramp.adjust",)),
+    "gap-accept": (("gap.accept",), ("ramp.adjust", "ramp.follow_decel")),
     "lc-direct-gap-both": ((LC, "gap.both"), (LC, "gap.follow_decel")),
     "lc-direct-gap-follow-decel": ((LC, "gap.follow_decel"), (LC, OK)),
     "lc-direct-gap-lead-accel": ((LC, "gap.lead_accel"), ("ramp.adjust",)),
@@ -53,7 +55,7 @@ PATHS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 SPEC_CASE_IDS = {
     "lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader", "gap.lead_accel",
     "gap.follow_decel", "gap.both", "adjust.p", "ramp.adjust", "ramp.follow_decel", "catcat.ramp_adjust",
-    "cav.ramp_adjust", "fallback",
+    "cav.ramp_adjust", "gap.accept", "fallback",
 }
 
 
@@ -103,9 +105,12 @@ def test_corpus_reference_plan_passes_exact_check(path: Path) -> None:
     assert pl.feasible and pl.vehicles
     assert failing(EX, P_s, pl) == []
     # the check is not vacuous: with a gap demand no plan can meet, R's gaps fail
-    # (fallback plans have only R)
-    if pl.path != ("fallback",):
-        huge = replace(P_s, plan_margin=F(10**4))
+    # (fallback plans have only R; gap.accept's gaps are to traffic outside the plan)
+    huge = replace(P_s, plan_margin=F(10**4))
+    if pl.path == ("gap.accept",):
+        names = [n for n, c in traffic_conditions(EX, huge, pl, state(scn, exact=True)) if not c]
+        assert {"traffic:outer:R~p", "traffic:outer:R~pp1"} <= set(names), names
+    elif pl.path != ("fallback",):
         gaps = [n for n in failing(EX, huge, pl) if n.startswith("gap:")]
         assert any("R" in n.split(":")[2].split("->") for n in gaps), gaps  # R's merge gap is checked
 
@@ -192,11 +197,26 @@ def test_fallback_comes_to_rest_before_lane_end(vtype: str, x: F, v: F) -> None:
     pl = fallback(EX, P, Vehicle("R", vtype, "ramp", x, v))
     assert pl.path == ("fallback",) and pl.feasible
     x_rest, decel = rest_point(pl)
-    assert x_rest == P.L_b - P.fallback_stop
-    assert 0 < decel <= P.types[vtype].decel
-    if x + v * v / (2 * P.fallback_decel) <= P.L_b - P.fallback_stop:
+    b_max, stop = P.types[vtype].decel, wait_at(P, vtype)
+    assert 0 < decel <= b_max
+    if x + v * v / (2 * b_max) <= stop:
+        assert x_rest == stop  # where gap.accept can still start from rest
+    else:
+        assert decel == b_max and x_rest == x + v * v / (2 * b_max)  # already too close
+    if x + v * v / (2 * P.fallback_decel) <= stop:
         assert decel == P.fallback_decel  # comfortable when there is room
     assert failing(EX, P, pl) == []
+
+
+def test_a_waiting_ramp_vehicle_can_still_merge() -> None:
+    # At rest where fallback leaves it, R on an empty road takes gap.accept within the lane.
+    for vtype in ("CAV", "CAT"):
+        R = Vehicle("R", vtype, "ramp", wait_at(P, vtype), F(0))
+        pl = plan(MergeState(R, (), ()), "reference", P, EX)
+        assert pl.path == ("gap.accept",) and pl.v_merge.lo == pl.v_merge.hi == P.v_min
+        assert pl.merge_x.hi + P.v_min * P.step + P.v_min ** 2 / (2 * P.types[vtype].decel) <= P.L_b
+        late = Vehicle("R", vtype, "ramp", wait_at(P, vtype) + P.fallback_stop + 1, F(0))
+        assert plan(MergeState(late, (), ()), "reference", P, EX).path == ("fallback",)
 
 
 def test_fallback_too_close_brakes_at_maximum() -> None:
@@ -212,7 +232,7 @@ def test_fallback_of_the_corpus_file() -> None:
     pl = plan(state(scn, exact=True), "reference", scn.world(), EX)
     assert pl.path == ("fallback",)
     x_rest, decel = rest_point(pl)
-    assert x_rest == P.L_b - P.fallback_stop and decel <= P.types[scn.vehicle("R").type].decel
+    assert x_rest == wait_at(P, scn.vehicle("R").type) and decel <= P.types[scn.vehicle("R").type].decel
 
 
 # --------------------------------------------------------------------------------------

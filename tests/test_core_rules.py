@@ -169,7 +169,8 @@ def test_closed_form_asserts_its_premise() -> None:
         t = z3.Real("t")
         (pl,), (pf,) = lead.traj.pieces(sar), follow.traj.pieces(sar)
         return rules.closed_form(solver, pr, rules.Facts(pr, sar.axioms), Slicer(pr, solver.consts), plan,
-                                 "outer", ("p", "pp1"), pl, pf, [t >= 0], t, set(), sar, P)[0]
+                                 {"p": lead, "pp1": follow}, "outer", ("p", "pp1"), pl, pf, [t >= 0], t,
+                                 set(), sar, P)[0]
 
     low = replace(DEFAULT, plan_margin=F(-1))  # check spacing S_safe - 1/2 = 0.74 m
     assert not rules.premise(sar, low) and rules.premise(sar, DEFAULT)

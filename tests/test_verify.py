@@ -4,7 +4,7 @@ determinism.
 
 ``COVER`` is the fewest shapes of ``verify.core.domain.shapes()`` whose paths take every
 case id ``reference`` has and the obligation ``gap.lane_change``; the proof over all
-63 shapes and the mutation score are the ``slow`` tests at the end.
+81 shapes and the mutation score are the ``slow`` tests at the end.
 """
 
 from __future__ import annotations
@@ -37,11 +37,12 @@ SHAPES = [shapes()[0], shapes()[1]]  # paper: R a CAV, p a CAV, without / with p
 #: 31 R=CAT p=CAV p-1=CAV p+1=CAT q (gap.ok/lead_accel/follow_decel, ramp.*),
 #: 25 R=CAT p=CAV p-1=CAV p+1=CAV (gap.both: with Room_ρ spacings (Ref-14) no state of 31
 #: that plan() hands to p takes it), 54 R=CAV p=CAT p-1=CAT (cav.ramp_adjust),
-#: 57 R=CAT p=CAT p-1=CAV (catcat.ramp_adjust); fallback on every one.
-COVER = [shapes()[i] for i in (12, 25, 31, 54, 57)]
+#: 57 R=CAT p=CAT p-1=CAV (catcat.ramp_adjust), 76 R=CAT in a gap between two CAVs
+#: (gap.accept); fallback on every one.
+COVER = [shapes()[i] for i in (12, 25, 31, 54, 57, 76)]
 REFERENCE_CASES = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_leader",
                    "gap.lead_accel", "gap.follow_decel", "gap.both", "adjust.p", "ramp.adjust",
-                   "ramp.follow_decel", "catcat.ramp_adjust", "cav.ramp_adjust", "fallback")
+                   "ramp.follow_decel", "catcat.ramp_adjust", "cav.ramp_adjust", "gap.accept", "fallback")
 
 
 # --------------------------------------------------------------------------------------
@@ -328,10 +329,10 @@ def test_corners_prefer_states_that_plan_hands_to_p() -> None:
 
 @pytest.mark.slow
 def test_reference_proved_on_every_shape() -> None:
-    """The whole proof: every obligation of every path of all 63 shapes is ``proved``,
+    """The whole proof: every obligation of every path of all 81 shapes is ``proved``,
     every case id reference has is taken and has a witness (about 2 min on 2 cores)."""
     report, results = prove("reference", workers=2)
-    assert len(results) == len(shapes()) == 63
+    assert len(results) == len(shapes()) == 81
     s = report["summary"]
     assert s["unknown"] == 0 and s["counterexample"] == 0 and s["proved"] == len(report["obligations"])
     vac = {e["path"][0] for e in report["obligations"] if e["id"] == "vacuity" and e["status"] == "proved"}

@@ -31,7 +31,7 @@ from strategies.params import DEFAULT, Params
 from strategies.state import first_candidate
 
 from .core import recheck
-from .core.domain import Domain, Shape, shapes, symbolic_state
+from .core.domain import Domain, Shape, for_controller, symbolic_state
 from .core.engine import candidates, defined, explore_shape, fresh_context, in_domain, state_names
 from .core.obligations import checks, everyone, position_at
 from .core.symbolic import SymArith
@@ -160,7 +160,8 @@ def corners(controller: str, max_per: int = 3, seed: int = 0, dom: Domain | None
             workers: int = 2, timeout_ms: int = 10_000, shape_list: list[Shape] | None = None,
             progress=None) -> list[dict]:  # noqa: ANN001
     dom = dom or Domain()
-    jobs = [(controller, s, dom, P, max_per, seed, timeout_ms) for s in (shape_list or shapes())]
+    todo = for_controller(controller, shape_list or None)
+    jobs = [(controller, s, dom, P, max_per, seed, timeout_ms) for s in todo]
     out: list[dict] = []
     ctx = mp.get_context("spawn")
     with ctx.Pool(workers) as pool:

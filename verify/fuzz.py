@@ -29,7 +29,7 @@ from strategies.plan import Plan
 from strategies.state import Neighbourhood
 
 from .core import recheck
-from .core.domain import Domain, Shape, shapes
+from .core.domain import Domain, Shape, for_controller
 from .core.engine import in_domain, state_names
 from .core.obligations import Check, checks, everyone, physical, position_at
 from .core.recheck import failing_instant, neighbourhood
@@ -45,14 +45,15 @@ def _decimal(lo: Fraction, hi: Fraction) -> st.SearchStrategy[Fraction]:
     return st.integers(a, b).map(lambda k: Fraction(k, 100))
 
 
-def states(dom: Domain, P: Params) -> st.SearchStrategy[tuple[Shape, dict[str, Fraction]]]:
+def states(dom: Domain, P: Params, controller: str = "reference"
+           ) -> st.SearchStrategy[tuple[Shape, dict[str, Fraction]]]:
     def for_shape(shape: Shape) -> st.SearchStrategy[tuple[Shape, dict[str, Fraction]]]:
         names = state_names(shape)
         parts = {n: _decimal(*(dom.R_x if n == "R.x" else dom.R_v if n == "R.v"
                                else dom.main_x if n.endswith(".x") else dom.main_v)) for n in names}
         return st.fixed_dictionaries(parts).filter(lambda v: in_domain(shape, dom, P, v)).map(
             lambda v: (shape, v))
-    return st.sampled_from(shapes()).flatmap(for_shape)
+    return st.sampled_from(for_controller(controller)).flatmap(for_shape)
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,7 @@ def search(controller: str, examples: int, seed_: int, dom: Domain, P: Params) -
         @settings(max_examples=examples, database=None, deadline=None,
                   suppress_health_check=list(HealthCheck), phases=[Phase.generate, Phase.shrink])
         @seed(seed_ * 7919 + rnd)
-        @given(states(dom, P))
+        @given(states(dom, P, controller))
         def prop(sv: tuple[Shape, dict[str, Fraction]]) -> None:
             shape, values = sv
             # A braking key found only with a planned leader stays open for a scriptable one.

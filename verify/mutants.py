@@ -59,7 +59,8 @@ def applied(m: Mutant) -> AbstractContextManager[Hits]:
 # --------------------------------------------------------------------------------------
 # The catalogue of controller mutants.  Shapes (verify.core.domain.shapes()): 0 R=CAV p=CAV
 # alone; 1 with p+1 CAV; 3 R=CAV p=CAT alone; 4 with p+1 CAV; 6 R=CAT p=CAT alone; 9 R=CAT p=CAV alone (lane
-# change, no neighbours); 10 with q+1; 11 with q; 45 R=CAV p=CAV with p−1 CAV.
+# change, no neighbours); 10 with q+1; 11 with q; 45 R=CAV p=CAV with p−1 CAV; the gaps of gap.accept:
+# 63 R=CAV alone, 64 R=CAV with a CAV follower, 66 with a CAV leader.
 # See benchmarks/mutants.py for the kill rate.
 #
 # A fault in the case formulas behind reference's plan check is masked by design: the
@@ -69,7 +70,7 @@ def applied(m: Mutant) -> AbstractContextManager[Hits]:
 # fault itself.  Mutants equivalent for the proofs are run and reported, but carry the
 # reason in ``equivalent`` and do not count in the score.
 
-C, S_, K = "strategies.cases", "strategies.safety", "strategies.controllers"
+C, S_, K, A = "strategies.cases", "strategies.safety", "strategies.controllers", "strategies.accept"
 
 
 def _e(module: str, function: str, op: str, k: int = 0, old: str = "", new: str = "") -> Edit:
@@ -131,6 +132,15 @@ CONTROLLER: tuple[Mutant, ...] = (
            (0,), "fallback keeps braking past standstill", "speed"),
     Mutant("fallback.moving_flip", (_e(K, "fallback", "swap", k=0),),
            (0,), "fallback: 0 < v becomes v < 0", "lane.end: R at v >= 10 never brakes"),
+    # ---- gap.accept (accept.py): its own checks of the gap -----------------------------
+    Mutant("accept.no_follower_check",
+           (_e(A, "accept", "sub", old="((lv, vp), (vp, fv))", new="((lv, vp),)"),),
+           (64,), "gap.accept checks the gap's leader only", "gap.merge / gap.continuous: the follower"),
+    Mutant("accept.v_star_below_vmin", (_e(A, "accept", "sub", old="ar.max(v_min, lead.v)", new="lead.v"),),
+           (66,), "gap.accept matches a leader slower than v_min", "speed: R merges below v_min (Eq 15)"),
+    Mutant("accept.merge_at_lane_start",
+           (_e(A, "accept", "sub", old="t_n + ar.max(zero, ar.div(v_min - R.v, a_R, '(13)'))", new="t_n"),),
+           (63,), "gap.accept merges on reaching the lane, at any speed", "speed: v_merge below v_min"),
     # ---- the case logic (cases.py) not masked by the plan check -------------------------
     Mutant("ramp.drop_require_vp_gt_v0", (_e(C, "ramp_adjust", "drop", old="x.require(ar.lt(v0, v_R)"),),
            (0,), "ramp_adjust without Ref-8's v_p > v0", "defined (division by zero in Eq (24))"),

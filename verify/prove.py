@@ -16,7 +16,7 @@ from strategies.controllers import decide_or_fallback
 from strategies.params import DEFAULT, Params
 
 from .core import pair, recheck
-from .core.domain import Domain, Shape, shapes
+from .core.domain import Domain, Shape, for_controller
 from .core.engine import (
     Finding,
     Solver,
@@ -120,10 +120,12 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
             break
         use = typical if k % 10 else box
         draw = {nm: rng.uniform(float(lo), float(hi)) for nm, (lo, hi) in use.items() if nm in names}
-        # Neighbours placed around p (the domain wants p-1 and q ahead, p+1 and q+1 behind).
+        # Neighbours placed around p (the domain wants p-1 and q ahead, p+1 and q+1 behind);
+        # a gap of gap.accept (no p) around a point of the mainline near R.
+        centre = draw["p.x"] if "p.x" in draw else draw["R.x"] + rng.uniform(-60.0, 60.0)
         for nm, sign in (("pm1.x", 1), ("q.x", 1), ("pp1.x", -1), ("qp1.x", -1)):
             if nm in draw:
-                draw[nm] = draw["p.x"] + sign * rng.uniform(0.0, 120.0)
+                draw[nm] = centre + sign * rng.uniform(0.0, 120.0)
         values = {nm: Fraction(round(x * 100), 100) for nm, x in draw.items()}
         if not in_domain(shape, dom, P, values):
             continue
@@ -175,7 +177,7 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
           shape_list: list[Shape] | None = None) -> tuple[dict, list[ShapeResult]]:
     dom = dom or Domain()
     only = frozenset([obligation]) if obligation else None
-    todo = shape_list if shape_list is not None else shapes()
+    todo = for_controller(controller, shape_list)
     if obligation == "shield":
         todo = []  # not about any path: the shield's own proof only
     jobs = [(controller, s, dom, P, only, timeout_ms) for s in todo]

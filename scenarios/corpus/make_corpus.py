@@ -53,6 +53,7 @@ WANTED: dict[str, tuple[tuple[str, ...], bool | None]] = {
     "cav-ramp-adjust": (("cav.ramp_adjust",), True),
     "cav-ramp-adjust-follow-decel": (("cav.ramp_adjust", "ramp.follow_decel"), False),
     "fallback": (("fallback",), False),
+    "gap-accept": (("gap.accept",), False),
 }
 
 
@@ -172,7 +173,7 @@ def initial_gaps_ok(vs: list[ScenarioVehicle]) -> bool:
 
 
 FAMILY = {"ramp-adjust": "heavy", "ramp-adjust-follow-decel": "heavy", "catcat": "catcat", "cav": "cav",
-          "fallback": "fallback"}
+          "fallback": "fallback", "gap-accept": "fallback"}
 
 
 def family_of(name: str) -> str:
@@ -228,8 +229,11 @@ def describe(scn: Scenario, ref: tuple, pap: tuple, res: dict[str, dict]) -> str
     if coop["reference"] is not None:
         text += f" Cooperative vehicle: {coop['reference']} (reference), {coop['paper']} (paper)."
     if ref == ("fallback",):
-        text += (f" No candidate p gives reference a feasible plan at t = 0; R keeps its speed and is"
-                 f" re-planned every second; the replay's path is {json.dumps(res['reference']['path'])}.")
+        text += (f" No candidate p and no gap of the outer lane gives reference a feasible plan at t = 0;"
+                 f" R keeps its speed and is re-planned every second; the replay's path is"
+                 f" {json.dumps(res['reference']['path'])}.")
+    if ref == ("gap.accept",):
+        text += " No candidate p gives reference a feasible plan; R merges into a gap that is safe as it is."
     if ref == pap:
         text += " paper and reference take the same path."
     p_res = res["paper"]

@@ -17,10 +17,13 @@ from .symbolic import SymArith
 
 @dataclass(frozen=True)
 class Shape:
-    """Which vehicles exist around p, and their types (structure, not numbers)."""
+    """Which vehicles exist around p, and their types (structure, not numbers).
+
+    ``p`` None: a gap of ``gap.accept`` (``strategies.state.gap``), ``pm1`` its leader and
+    ``pp1`` its follower (each present or absent), no inner-lane vehicle."""
 
     R: str
-    p: str
+    p: str | None
     pm1: str | None
     pp1: str | None
     q: bool
@@ -28,6 +31,8 @@ class Shape:
 
     @property
     def key(self) -> str:
+        if self.p is None:
+            return f"R={self.R} gap: lead={self.pm1 or '-'} follow={self.pp1 or '-'}"
         return (f"R={self.R} p={self.p} p-1={self.pm1 or '-'} p+1={self.pp1 or '-'} "
                 f"q={'CAV' if self.q else '-'} q+1={'CAV' if self.qp1 else '-'}")
 
@@ -36,7 +41,8 @@ def shapes() -> list[Shape]:
     """Every structurally different neighbourhood the case logic distinguishes.
 
     Indices are stable (reports, mutants and ``--shapes`` name shapes by index): the
-    ramp-adjust shapes with a p−1 come last, after the 45 of earlier versions.
+    ramp-adjust shapes with a p−1 come after the 45 of earlier versions, the gaps of
+    ``gap.accept`` (``reference`` only: ``for_controller``) last.
     """
     out = []
     opt = (None, "CAV", "CAT")
@@ -54,7 +60,17 @@ def shapes() -> list[Shape]:
         for pm1 in opt[1:]:
             for pp1 in opt:
                 out.append(Shape(R, p, pm1, pp1, False, False))
+    for R in ("CAV", "CAT"):
+        for lead in opt:
+            for follow in opt:
+                out.append(Shape(R, None, lead, follow, False, False))
     return out
+
+
+def for_controller(controller: str, todo: list[Shape] | None = None) -> list[Shape]:
+    """The shapes (of ``todo``, default all) a controller's decision can meet: ``paper``
+    has no ``gap.accept``."""
+    return [s for s in (shapes() if todo is None else todo) if controller == "reference" or s.p is not None]
 
 
 def neighbourhood(shape: Shape, x: Callable[[str], Num], v: Callable[[str], Num]) -> Neighbourhood:

@@ -16,7 +16,7 @@ from collections.abc import Iterator
 
 import z3
 
-from strategies.controllers import decide_or_fallback, fallback
+from strategies.controllers import PLAN_CHECK, decide_or_fallback, fallback
 from strategies.params import DEFAULT, Params
 from strategies.plan import Plan, VehiclePlan
 
@@ -45,8 +45,8 @@ __all__ = ["RLIMIT_PER_MS", "ROUNDS", "Consts", "Finding", "Slicer", "Solver", "
 
 def state_names(shape: Shape) -> list[str]:
     """The z3 state variables of a shape: position and speed of each of its vehicles."""
-    names = ["R", "p"] + [n for n, on in (("pm1", shape.pm1), ("pp1", shape.pp1), ("q", shape.q),
-                                           ("qp1", shape.qp1)) if on]
+    roles = (("p", shape.p), ("pm1", shape.pm1), ("pp1", shape.pp1), ("q", shape.q), ("qp1", shape.qp1))
+    names = ["R"] + [n for n, on in roles if on]
     return [f"{n}.{c}" for n in names for c in ("x", "v")]
 
 
@@ -72,6 +72,10 @@ def timed(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, vehicles: di
     ids = order.get(lane, ())
     ordered = (a, b) if a in ids and b in ids and ids.index(a) < ids.index(b) else (
         (b, a) if a in ids and b in ids else None)
+    if ordered is None:  # a vehicle outside the plan: the order of reference's own check of the pair
+        kind = "room" if chk.traffic == "braking" else "gap"
+        ordered = next(((lead, follow) for lead, follow in ((a, b), (b, a))
+                        if f"ref.{PLAN_CHECK}{kind}:{lane}:{follow}->{lead}" in pr.labels), None)
     worst = "unsat"
     for pa in vehicles[a].traj.pieces(sar):
         for pb in vehicles[b].traj.pieces(sar):
@@ -79,7 +83,7 @@ def timed(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, vehicles: di
             if ordered is not None and plan is not None and sl.guards(hint):
                 # reference checked this pair itself: its closed form is the cheap proof
                 pl, pf = (pa, pb) if ordered == (a, b) else (pb, pa)
-                r, m = closed_form(solver, pr, facts, sl, plan, lane, ordered, pl, pf,
+                r, m = closed_form(solver, pr, facts, sl, plan, vehicles, lane, ordered, pl, pf,
                                    base[:2] + base[3:] + bounds, t, hint, sar, P,
                                    room=chk.traffic == "braking")
                 if r == "unsat":

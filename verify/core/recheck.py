@@ -162,11 +162,14 @@ def _state(nb: Neighbourhood) -> MergeState:
 
 
 def selected(shape: Shape, values: dict[str, Fraction], P: Params) -> bool:
-    """Does §3.2.1 hand this state to the shape's p?  Only then do ``plan`` and a replay
+    """Does §3.2.1 hand this state to the shape's p (a gap: does ``plan`` accept it)?
+    Only then do ``plan`` and a replay
     in SUMO take the path the decision for p takes.  The offsets are exact; the order is
     ``candidates``' own (which, as in a replay, compares them as floats)."""
     ar = ExactArith()
     try:
+        if shape.p is None:  # a gap: plan() reaches gap.accept only when no candidate has a plan
+            return plan(_state(neighbourhood(shape, values, ar)), "reference", P, ar).path == ("gap.accept",)
         return candidates(ar, P, _state(neighbourhood(shape, values, ar)))[0].id == "p"
     except (Undecided, Undefined):
         return False

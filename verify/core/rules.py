@@ -32,9 +32,8 @@ import z3
 from strategies.arith import ExactArith
 from strategies.kinematics import Piece, common, gap_ge
 from strategies.params import Params
-from strategies.plan import Plan
-from strategies.safety import check_spacing
-from strategies.safety import occupancy as safety_occupancy
+from strategies.plan import Plan, VehiclePlan
+from strategies.safety import check_spacing, horizon, pair_interval
 from strategies.shield import room_ge
 
 from . import recheck
@@ -152,8 +151,9 @@ def premise(sar: SymArith, P: Params) -> bool:
     return z3.is_true(z3.simplify(check_spacing(sar, P) >= sar.num(P.S_safe)))
 
 
-def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan: Plan, lane: str,
-                ordered: tuple[str, str], pl: Piece, pf: Piece, where: list[z3.BoolRef], t: z3.ArithRef,
+def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan: Plan,
+                vehicles: dict[str, VehiclePlan], lane: str, ordered: tuple[str, str], pl: Piece, pf: Piece,
+                where: list[z3.BoolRef], t: z3.ArithRef,
                 hint: set[str], sar: SymArith, P: Params, room: bool = False) -> tuple[str, None]:
     """When ∃t is too hard: the same fact in closed form (SPEC §3 allows either).
 
@@ -172,12 +172,16 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
     if not premise(sar, P):
         return "unknown", None
     lead, follow = ordered
-    oa, ob = safety_occupancy(sar, P, plan, lead, lane), safety_occupancy(sar, P, plan, follow, lane)
-    if oa is None or ob is None:
+    lv, fv = vehicles[lead], vehicles[follow]
+    # A pair with a vehicle outside the plan is checked until the hand-over only
+    # (``safety.traffic_pair``); one of two planned vehicles for good (``safety.conditions``).
+    H = horizon(sar, P, plan) if lead not in plan.ids or follow not in plan.ids else None
+    try:
+        lo, hi = pair_interval(sar, P, plan, lv, fv, lane, H)
+    except ValueError:
         return "unknown", None
-    c0, c1 = common(sar, *common(sar, pl.t0, pl.t1, pf.t0, pf.t1), *common(sar, *oa, *ob))
+    c0, c1 = common(sar, *common(sar, pl.t0, pl.t1, pf.t0, pf.t1), lo, hi)
     # At the check's own spacing, so that z3 meets the very atoms of the guard.
-    lv, fv = plan.vehicle(lead), plan.vehicle(follow)
     L = sar.num(P.types[lv.vtype].length)
     ok = (room_ge(sar, P, pl, pf, L, c0, c1, fv.vtype, lv.vtype, None, check_spacing(sar, P)) if room
           else gap_ge(sar, pl, pf, L, c0, c1, check_spacing(sar, P)))

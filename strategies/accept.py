@@ -1,0 +1,75 @@
+"""``gap.accept`` (SPEC §2, ``reference`` only; DEVIATIONS Ref-16): R merges into a gap
+of the outer lane that already meets every obligation, nobody else's plan changes.
+
+Trusted core, over the arithmetic interface like ``cases``.  R keeps its nominal run of
+§3.2.1 (Eq (19): v_0 to the start of the acceleration lane, t_r^normal) and then moves
+at a constant rate to a target speed v* (Eq (13), (14) with the gap's leader l in the
+role of the matched vehicle):
+
+    v* = max(v_min, v_l)  (a leader l),   v* = v_max  (no leader);
+
+with a = +A_R when v_0 ≤ v* and a = −A_R otherwise (the type's acceleration as a
+comfortable rate), reached at t_r = t_r^normal + |v* − v_0| / A_R, held after.  R
+merges at the first instant it is on the acceleration lane at a speed Eq (15) admits:
+
+    t_merge = t_r^normal + max(0, (v_min − v_0) / A_R),   v_merge = max(v_0, v_min).
+
+The gap is accepted only if reference's checks hold against both neighbours exactly as
+against any other vehicle outside a plan (``safety.traffic_pair``: the gap at the check
+spacing and Room_ρ of the follower until the hand-over, then recoverable), with l
+ahead of R and R ahead of the follower f; then the plan check of every plan
+(``safety.conditions``: actuation, speeds, Eq (15), the lane end) and, in ``plan``, the
+checks against the rest of the state.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+from .cases import Ctx, planned
+from .params import Params
+from .plan import Plan
+from .safety import PLAN_CHECK, horizon, outside, traffic_pair
+from .state import Neighbourhood, reaches, t_normal
+
+
+def accept(x: Ctx, nb: Neighbourhood) -> Plan:
+    """The gap.accept plan for R between ``nb.pm1`` (leader l) and ``nb.pp1`` (follower f);
+    raises ``cases.Infeasible`` if one of the checks fails."""
+    x.path.append("gap.accept")
+    ar, P, R, lead, follow = x.ar, x.P, nb.R, nb.pm1, nb.pp1
+    x.require(reaches(ar, R), "R reaches the acceleration lane")  # Ref-15: Eq (19) at v_0 = 0
+    zero, v_min, a_R = x.c(0), x.c(P.v_min), x.accel(R)
+    v_star = x.c(P.v_max) if lead is None else ar.max(v_min, lead.v)
+    t_n = t_normal(ar, R)
+    if ar.decide(ar.le(R.v, v_star), "accept.speed_up"):
+        a, t_r = a_R, t_n + ar.div(v_star - R.v, a_R, "(13)")
+        t_m = t_n + ar.max(zero, ar.div(v_min - R.v, a_R, "(13)"))
+        v_m = ar.max(R.v, v_min)
+    else:
+        a, t_r = -a_R, t_n + ar.div(R.v - v_star, a_R, "(13)")
+        t_m, v_m = t_n, R.v
+    traj = x.ramp_profile(R, t_n, a, t_r)
+    plan = Plan(x.controller, tuple(x.path), True, (planned(R, "ramp", traj, t_m, "outer"),),
+                merge_time=t_m, merge_x=traj.position(ar, t_m), order={"ramp": (R.id,), "outer": (R.id,)},
+                v_merge=v_m)
+    vp, H = plan.vehicles[0], horizon(ar, P, plan)
+    lv = None if lead is None else outside(ar, lead, "outer")
+    fv = None if follow is None else outside(ar, follow, "outer")
+    for ahead, behind in ((lv, vp), (vp, fv)):
+        if ahead is None or behind is None:
+            continue
+        for name, cond in traffic_pair(ar, P, plan, ahead, behind, "outer", H, vp):
+            x.require(cond, PLAN_CHECK + name)
+    return plan
+
+
+def wait_at(P: Params, vtype: str) -> Fraction:
+    """Where ``fallback`` lets R of this type come to rest: ``P.fallback_stop`` before the
+    last point from which gap.accept can still start from rest — reach v_min at A_R
+    (v_min²/2A_R, Eq (14)) and keep the lane-end check's room to stop after a refused
+    entry (v_min ρ + v_min²/2b_R).  CAV 101.9 m, CAT 61.0 m with the defaults; resting at
+    L_b − fallback_stop, as before, left a waiting R no merge it could ever make."""
+    t = P.types[vtype]
+    run = P.v_min * P.v_min / (2 * t.accel) + P.v_min * P.step + P.v_min * P.v_min / (2 * t.decel)
+    return P.L_b - P.fallback_stop - run
