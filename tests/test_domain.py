@@ -112,14 +112,21 @@ def test_mainline_at_rest() -> None:
     assert in_domain(state(R, outer))
     pl = both(R, outer)
     assert pl.coop != "o0" and failing(EX, P, pl) == []
+    # p at rest is no candidate reference can use, but R can merge in front of it at
+    # x = 0 (gap.accept: the stopped vehicle 40 m behind R's merge point)
     only = (("CAV", -40, 0),)
-    assert both(R, only).path == ("fallback",)
+    pl = both(R, only)
+    assert pl.path == ("gap.accept",) and failing(EX, P, pl) == []
     pp = both(R, only, (), "paper")
     assert not pp.feasible and "Eq (3)" in pp.note
-    # a whole mainline at rest, both lanes: defined, falls back
+    # a whole mainline at rest, both lanes, right behind R's merge point: defined; R merges
+    # ahead of it; with the jam beside the acceleration lane, no gap is safe: fallback
     jam = (("CAV", -10, 0), ("CAT", -30, 0), ("CAV", -50, 0))
     assert in_domain(state(R, jam, (("CAV", -20, 0),)))
-    assert both(R, jam, (("CAV", -20, 0),)).path == ("fallback",)
+    assert both(R, jam, (("CAV", -20, 0),)).path == ("gap.accept",)
+    beside = (("CAV", 60, 0), ("CAT", 40, 0), ("CAV", 20, 0))
+    assert in_domain(state(R, beside, (("CAV", 50, 0),)))
+    assert both(R, beside, (("CAV", 50, 0),)).path == ("fallback",)
 
 
 def test_r_fast_on_the_ramp_is_inside() -> None:

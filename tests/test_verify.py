@@ -139,7 +139,7 @@ def _values(scn: dict) -> dict[str, Fraction]:
 def _shape_of(scn: dict) -> Shape:
     """The shape a scenario of a counterexample or witness is written for."""
     t = {v["id"]: v["type"] for v in scn["vehicles"]}
-    return Shape(t["R"], t["p"], t.get("pm1"), t.get("pp1"), "q" in t, "qp1" in t)
+    return Shape(t["R"], t.get("p"), t.get("pm1"), t.get("pp1"), "q" in t, "qp1" in t)
 
 
 def test_reference_proved_on_every_case_family(reference_report: dict) -> None:
