@@ -162,9 +162,8 @@ CONTROL_COUNTS = (
     "decisions", "out_of_domain", "adopted_out_of_domain", "adopted", "chained", "fallback",
     "rejected_slow", "rejected_locked", "rejected_traffic", "rejected_cross", "rejected_entry",
     "rejected_gate", "rejected_long", "rejected_late", "candidate_cap", "held", "takeovers", "undefined",
-    "no_candidate", "waited_behind", "gap_accepts", "gap_refused_entry", "handed_back",
-    "shield_brake_steps", "lane_failures", "merged_plan", "merged_gap", "merged_free", "merged_lc2013",
-    "relaxed", "forced_releases", "ramp_vehicles_fallback",
+    "no_candidate", "waited_behind", "handed_back", "shield_brake_steps", "lane_failures", "merged_plan",
+    "relaxed", "ramp_vehicles_fallback",
 )
 
 

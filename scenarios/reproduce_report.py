@@ -71,11 +71,12 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
               " 60 s / locked / breaks `traffic_conditions` / conflicting with a running plan /"
               " the shield would hand it back at once);"
               " takeovers: mainline vehicles handed from a running plan to a new one after re-checking"
-              " the old plan's gaps; merged by: plan / gap acceptance (the one unproved merge rule) /"
-              " LC2013 (forced release); relaxed: released vehicles given a shorter IDM headway.", "",
+              " the old plan's gaps; merged: ramp vehicles that entered the outer lane, every one on an"
+              " adopted plan, and of those by gap.accept (SPEC §3 merge.proved); relaxed: released"
+              " vehicles given a shorter IDM headway.", "",
               "| mainline | ramp | decisions | adopted (chained) | fallback |"
               " rejected late / slow / long / lock / traffic / cross / entry / gate | takeovers |"
-              " merged plan / gap / LC2013 | waited behind | relaxed | undefined |"
+              " merged (gap.accept) | waited behind | relaxed | undefined |"
               " ramp measured (none / pre) | pending at end (none / pre) |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in doc["rows"]:
@@ -83,7 +84,7 @@ def readme(doc: dict[str, Any], old: str | None, wall_s: float) -> str:
         rej = (f"{k['rejected_late']} / {k['rejected_slow']} / {k['rejected_long']} / {k['rejected_locked']}"
                f" / {k['rejected_traffic']} / {k['rejected_cross']} / {k['rejected_entry']}"
                f" / {k['rejected_gate']}")
-        how = f"{k['merged_plan']} / {k['merged_gap']} / {k['merged_free']}"
+        how = f"{k['merged_plan']} ({k.get('merged_paths', {}).get('gap.accept', 0)})"
         lines.append(f"| {row['mainline']} | {row['ramp']} | {k['decisions']} |"
                      f" {k['adopted']} ({k['chained']}) | {k['fallback']} | {rej} | {k['takeovers']} |"
                      f" {how} | {k['waited_behind']} | {k['relaxed']} | {k['undefined']} |"

@@ -6,6 +6,8 @@ explore; ``plan`` runs it over the §3.2.1 candidates of a whole traffic state.
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 from .accept import accept, wait_at
 from .arith import FLOAT, Arith, Undefined
 from .cases import Ctx, Infeasible, plan_for
@@ -39,26 +41,41 @@ def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan | N
 
 
 def fallback(ar: Arith, P: Params, R: Vehicle, controller: str = "reference") -> Plan:
-    """``fallback``: R never forces its way in.  It keeps its speed, then brakes at the
-    comfortable ``P.fallback_decel`` so as to rest where gap.accept can still start from
-    rest (``accept.wait_at``; harder, up to its maximum, if it is already too close), and
-    is re-planned later: the replay and the experiment ask again every second."""
+    """``fallback``: R never forces its way in.  It drives on to rest where gap.accept
+    can still start from rest (``accept.wait_at``), at the comfortable rate
+    b = ``P.fallback_decel``: below v_ramp it speeds up at b towards v_ramp (a queue that
+    stopped it upstream lets it roll on), at or above it keeps its speed, and it brakes
+    at b so as to rest at x_stop (harder, up to its maximum, if it is already too close);
+    it is re-planned later: the replay and the experiment ask again every second.
+
+    Speeding up from v_0 and braking at b meet at v_p² = (2 b (x_stop − x_R) + v_0²)/2
+    (Eq (14) both ways); above v_ramp R cruises at v_ramp in between."""
     zero = ar.num(0)
     x_stop = ar.num(wait_at(P, R.vtype))
-    if not ar.decide(ar.lt(zero, R.v), "fallback.moving"):
-        traj = Trajectory.constant(ar, R.x, R.v)
-    else:
-        b = ar.num(P.fallback_decel)
-        x_brake = x_stop - R.v * R.v * ar.num(1 / (2 * P.fallback_decel))
-        if ar.decide(ar.le(R.x, x_brake), "fallback.early"):
-            t_b = ar.div(x_brake - R.x, R.v, "fallback")
+    b, c = ar.num(P.fallback_decel), ar.num(1 / (2 * P.fallback_decel))
+    room = x_stop - R.x
+    if ar.decide(ar.le(R.v * R.v * c, room), "fallback.room"):
+        v_c = ar.num(P.v_ramp)
+        if ar.decide(ar.le(v_c, R.v), "fallback.cruise"):  # keep its speed, then brake
+            t_b = ar.div(room - R.v * R.v * c, R.v, "fallback")
+            segs = ((zero, zero), (t_b, -b), (t_b + ar.div(R.v, b, "fallback"), zero))
         else:
-            t_b = zero
-            b_max = ar.num(P.types[R.vtype].decel)
-            room = x_stop - R.x
-            b = ar.min(ar.div(R.v * R.v, 2 * room, "fallback"), b_max) if ar.decide(
-                ar.lt(zero, room), "fallback.room") else b_max
-        traj = Trajectory(R.x, R.v, ((zero, zero), (t_b, -b), (t_b + ar.div(R.v, b, "fallback"), zero)))
+            v_p2 = (2 * b * room + R.v * R.v) * ar.num(Fraction(1, 2))
+            if ar.decide(ar.le(v_p2, v_c * v_c), "fallback.short"):  # no room to reach v_ramp
+                v_p = ar.sqrt(v_p2, "fallback")
+                t_1 = ar.div(v_p - R.v, b, "fallback")
+                segs = ((zero, b), (t_1, -b), (t_1 + ar.div(v_p, b, "fallback"), zero))
+            else:
+                t_1 = ar.div(v_c - R.v, b, "fallback")
+                cruise = room - (v_c * v_c - R.v * R.v) * c - v_c * v_c * c
+                t_2 = t_1 + ar.div(cruise, v_c, "fallback")
+                segs = ((zero, b), (t_1, zero), (t_2, -b), (t_2 + ar.div(v_c, b, "fallback"), zero))
+    else:  # too close to rest at x_stop comfortably
+        b_max = ar.num(P.types[R.vtype].decel)
+        b_c = ar.min(ar.div(R.v * R.v, 2 * room, "fallback"), b_max) if ar.decide(
+            ar.lt(zero, room), "fallback.ahead") else b_max
+        segs = ((zero, -b_c), (ar.div(R.v, b_c, "fallback"), zero))
+    traj = Trajectory(R.x, R.v, segs)
     return Plan(controller, ("fallback",), True, (VehiclePlan(R.id, R.vtype, "ramp", traj),),
                 order={"ramp": (R.id,)})
 

@@ -1,5 +1,5 @@
-"""The preemptive strategy in traffic (``scenarios.experiment``): cross-plan checks and gap
-acceptance (units, no simulation).  The shield: ``test_experiment_shield.py``; real SUMO
+"""The preemptive strategy in traffic (``scenarios.experiment``): cross-plan checks and the
+waiting ramp vehicle's fallback (units, no simulation).  The shield: ``test_experiment_shield.py``; real SUMO
 runs: ``test_experiment_run.py``."""
 
 from __future__ import annotations
@@ -10,14 +10,16 @@ from typing import Any
 import pytest
 
 from scenarios.experiment import Preemptive, compatible, handover_ok, rebase
-from scenarios.experiment.gap_accept import gap_accept
 from scenarios.experiment.observe import lanes
+from scenarios.experiment.waiting import wait
 from scenarios.network import geometry
 from scenarios.replay_sumo import LANE, POS, SPEED
 from strategies.arith import FLOAT
+from strategies.controllers import fallback
 from strategies.kinematics import Trajectory
 from strategies.params import DEFAULT
 from strategies.plan import LANES, Plan, VehiclePlan
+from strategies.state import Vehicle
 
 
 def _const(vid: str, lane: str, x: float, v: float, vtype: str = "CAV") -> VehiclePlan:
@@ -93,43 +95,18 @@ def _res(x_R: float, v_R: float, x_l: float, v_l: float, x_f: float, v_f: float)
             "f": {LANE: "merge_1", POS: x_f, SPEED: v_f}}
 
 
-@pytest.mark.parametrize(("x_l", "x_f", "accept"), [
-    (140.0, 60.0, True),  # 35 m to the leader's rear, 35 m to the follower
-    (108.0, 60.0, False),  # 3 m to the leader's rear: short of S_safe + v τ
-    (140.0, 88.0, False),  # the follower 7 m behind R's rear at 25 m/s
-])
-def test_gap_acceptance(x_l: float, x_f: float, accept: bool) -> None:
+def test_a_waiting_ramp_vehicle_follows_fallback() -> None:
+    # R on the acceleration lane, in no plan: commanded fallback's speed one step on (it
+    # brakes to rest where gap.accept can still start); a ramp vehicle under a plan is not.
     ctl, _ = _ctl()
     api = _Api()
-    res = _res(100.0, 24.0, x_l, 25.0, x_f, 25.0)
+    res = _res(60.0, 16.0, 140.0, 25.0, 20.0, 25.0)
     ctl.waiting.add("R")
-    gap_accept(ctl, api, res, lanes(res, ctl.lane_map))
-    assert (ctl.merging.get("R") == "gap?") is accept
-    assert ctl.stats.gap_accepts == int(accept)
-    speeds = [c for c in api.calls if c[0] == "setSpeed"]
-    assert speeds and 0.0 <= speeds[-1][2] <= float(DEFAULT.v_max)  # R keeps a commanded speed
-
-
-def test_gap_acceptance_never_beside_a_planned_vehicle() -> None:
-    ctl, _ = _ctl()
-    res = _res(100.0, 24.0, 140.0, 25.0, 60.0, 25.0)
-    ctl.waiting.add("R")
-    ctl.owner["f"] = SimpleNamespace(target="x")  # type: ignore[assignment]
-    gap_accept(ctl, _Api(), res, lanes(res, ctl.lane_map))
-    assert "R" not in ctl.merging
-
-
-def test_gap_acceptance_keeps_the_shields_entry_condition() -> None:
-    # Both neighbours leave a safe gap, but a vehicle under the shield farther back (g at
-    # 27 m/s, 45 m behind R's rear, R at 10 m/s) would not be in Inv behind R: refused.
-    ctl, _ = _ctl()
-    ctl.vtypes["g"] = "CAV"
-    res = _res(100.0, 10.0, 140.0, 25.0, 60.0, 10.0)
-    res["g"] = {LANE: "merge_1", POS: 50.0, SPEED: 27.0}
-    ctl.waiting.add("R")
-    ctl.braking.add("g")
-    gap_accept(ctl, _Api(), res, lanes(res, ctl.lane_map))
-    assert "R" not in ctl.merging and ctl.stats.gap_refused_entry == 1
-    ctl.braking.discard("g")  # the same vehicle in SUMO's own driving: not the shield's to protect
-    gap_accept(ctl, _Api(), res, lanes(res, ctl.lane_map))
-    assert ctl.merging.get("R") == "gap?" and ctl.stats.gap_refused_entry == 1
+    wait(ctl, api, res, lanes(res, ctl.lane_map))
+    fb = fallback(FLOAT, DEFAULT, Vehicle("R", "CAV", "ramp", 60.0, 16.0))
+    v_next = fb.vehicles[0].traj.speed(FLOAT, 0.1)
+    assert api.calls == [("setSpeed", "R", v_next)] and v_next < 16.0
+    api2 = _Api()
+    ctl.owner["R"] = SimpleNamespace(target="R")  # type: ignore[assignment]
+    wait(ctl, api2, res, lanes(res, ctl.lane_map))
+    assert api2.calls == []

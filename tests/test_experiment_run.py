@@ -42,7 +42,8 @@ def test_shield_counts_are_consistent(runs: tuple[dict[str, Any], dict[str, Any]
         assert c["shield_brake_steps"] >= 1  # the response to a failed monitor is braking
     assert c["adopted"] >= 1 and c["merged_plan"] >= 1  # plans still merge ramp vehicles
     assert c["max_divergence_m"] < 0.05  # SUMO executed the plans it was not told to leave
-    n_ramp = c["merged_plan"] + c["merged_gap"] + c["merged_free"]
+    n_ramp = c["merged_plan"]
+    assert sum(c["merged_paths"].values()) == n_ramp  # every merge on an adopted plan (merge.proved)
     assert n_ramp >= a["ramp_n"]  # every measured ramp vehicle merged by a counted mechanism
 
 

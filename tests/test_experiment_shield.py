@@ -170,18 +170,3 @@ def test_a_plan_whose_merge_the_shield_would_refuse_is_not_adopted(lead_gap: flo
     assert gates_ok(ctl, plan, res, lanes(res, ctl.lane_map)) is ok
 
 
-@pytest.mark.parametrize(("merging", "brakes"), [(True, True), (False, False)])
-def test_a_gap_acceptance_merge_counts_for_the_planned_vehicle_behind(merging: bool, brakes: bool) -> None:
-    # R, beside the outer lane 3 m ahead of planned f's front (both 25 m/s), merges by gap
-    # acceptance in this step: f monitors it from now (3 m is Inv, not Safe_ρ) and brakes.
-    ctl = _driver({"f": "CAV", "R": "CAV"})
-    api = _Api()
-    res = {"f": {LANE: "merge_1", POS: 50.0, SPEED: 25.0}, "R": {LANE: "merge_0", POS: 58.0, SPEED: 25.0}}
-    f = VehiclePlan("f", "CAV", "outer", Trajectory(50.0, 25.0, ((0.0, 0.0),)))
-    ctl.adopt(api, Plan("reference", ("test",), True, (f,)), "f", 0.0, 0, set())
-    if merging:
-        ctl.merging["R"] = "gap?"
-    ctl.rows = lanes(res, ctl.lane_map)
-    ctl.before_step(api, 1, res)
-    assert (ctl.stats.shield["monitor"] == 1) is brakes
-    assert ("f" in ctl.braking) is brakes

@@ -130,8 +130,8 @@ CONTROLLER: tuple[Mutant, ...] = (
     Mutant("fallback.brake_too_long", (_e(K, "fallback", "sub", old="ar.div(R.v, b, 'fallback')",
                                           new="2 * ar.div(R.v, b, 'fallback')"),),
            (0,), "fallback keeps braking past standstill", "speed"),
-    Mutant("fallback.moving_flip", (_e(K, "fallback", "swap", k=0),),
-           (0,), "fallback: 0 < v becomes v < 0", "lane.end: R at v >= 10 never brakes"),
+    Mutant("fallback.room_flip", (_e(K, "fallback", "swap", k=0),),
+           (0,), "fallback brakes comfortably exactly where it has no room to", "defined / lane.end"),
     # ---- gap.accept (accept.py): its own checks of the gap -----------------------------
     Mutant("accept.no_follower_check",
            (_e(A, "accept", "sub", old="((lv, vp), (vp, fv))", new="((lv, vp),)"),),

@@ -40,9 +40,12 @@ paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
   brakes under the shield until it is.  Interventions are counted by reason (``shield``,
   ``stats.SHIELD_REASONS``).  Released vehicles closer than IDM's desired gap get a relaxed
   IDM headway (``relaxed``).
-* Fallback in traffic (no adoptable plan): R drives on under IDM and merges by gap
-  acceptance (``gap_accept``: THE ONE UNPROVED MERGE RULE LEFT, counted as ``merged_gap``);
-  it is asked for a plan again every second.
+* No adoptable plan with any candidate: the gaps of the outer lane, front to back
+  (``gap.accept``, a case of ``reference`` proved like the others), under the same checks.
+  Fallback (nothing adoptable): R follows ``reference``'s ``fallback`` (``waiting``: the
+  planned speed one step on, SUMO's safe speed behind a ramp leader may only lower it) and
+  never changes lanes on its own; it is asked again every second.  Every merge is made on
+  an adopted plan and counted by its path (``merged_paths``: SPEC §3 ``merge.proved``).
 
 Measurements (``measure``): delay Eq (33)–(34) over the measured section beside SUMO's
 tripinfo ``timeLoss``; average speed Eq (35), also per 30 s bin for Fig. 13; fuel;
@@ -52,7 +55,7 @@ SUMO's (contact only), once per pair.
 Modules by job: ``run`` (``RunSpec``, SUMO options, ``run``, the step loop), ``driver``
 (SUMO actuation of plans and the shield), ``shielding`` (the shield on SUMO states),
 ``decide`` (one decision), ``plans`` (running plans side by side), ``bookkeeping`` (ramp
-order, merges, relaxed headways), ``gap_accept``, ``measure``, ``stats``, ``observe``.
+order, merges, relaxed headways), ``waiting`` (fallback), ``measure``, ``stats``, ``observe``.
 """
 
 from __future__ import annotations

@@ -8,86 +8,54 @@ from typing import TYPE_CHECKING, Any
 
 from scenarios.experiment.decide import ask
 from scenarios.experiment.observe import LaneRows
-from scenarios.replay import LC_MODE_DEFAULT
-from scenarios.replay_sumo import LANE, POS, SPEED, Results
+from scenarios.replay_sumo import LANE, SPEED, Results
 
 if TYPE_CHECKING:
     from scenarios.experiment.driver import Preemptive
 
 CONTROL_X = -300.0  # m on the ramp: where R is handed to the controller
 REPLAN_PERIOD = 1.0
-STUCK_RELEASE = math.inf  # s at rest before a waiting R is handed to LC2013 (never: gap acceptance)
 RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
 
 
 def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:
     """Front to back over the ramp vehicles past ``CONTROL_X``: each unplanned one is
-    asked (every ``REPLAN_PERIOD`` s) once every ramp vehicle ahead of it is planned."""
+    asked (every ``REPLAN_PERIOD`` s) once every ramp vehicle ahead of it is planned;
+    until then it follows ``fallback`` (``waiting``)."""
     blocked = False  # an unplanned ramp vehicle ahead: FIFO, no plan for the ones behind
     for x_R, R in reversed(rows[0]):
         if x_R < CONTROL_X:
             break
         if R in ctl.owner:
             continue
-        if R in ctl.free or R in ctl.braking:  # out of the controller's hands for now
+        if R in ctl.braking:  # out of the controller's hands for now
             blocked = True
             continue
-        if blocked:  # behind an unplanned ramp vehicle: no plan, but gap acceptance
+        if blocked:
             if R not in ctl.waiting:
                 ctl.waiting.add(R)
                 ctl.stats.waited_behind += 1
             continue
         blocked = True
-        v_R = res[R][SPEED]
-        if R in ctl.waiting and v_R < 0.05:
-            since = ctl.still_since.setdefault(R, t)
-            if t - since >= STUCK_RELEASE:
-                ctl.waiting.discard(R)
-                ctl.free.add(R)
-                ctl.merging[R] = "free"
-                veh_api.setLaneChangeMode(R, LC_MODE_DEFAULT)
-                veh_api.setSpeed(R, -1)
-                ctl.stats.forced_releases += 1
-                continue
-        else:
-            ctl.still_since.pop(R, None)
-        if t + 1e-9 < ctl.next_ask.get(R, -math.inf) or ctl.merging.get(R) == "gap?":
+        if t + 1e-9 < ctl.next_ask.get(R, -math.inf):
             continue
         ctl.next_ask[R] = t + REPLAN_PERIOD
-        if ask(ctl, veh_api, t, k, res, rows, R, x_R, v_R):
+        if ask(ctl, veh_api, t, k, res, rows, R, x_R, res[R][SPEED]):
             blocked = False
 
 
 def merged(ctl: Preemptive, veh_api: Any, res: Results) -> None:
-    """Ramp vehicles that have entered the outer lane leave the ramp bookkeeping."""
+    """Ramp vehicles that have entered the outer lane leave the ramp bookkeeping; each
+    merge is counted by the case path of the plan it was made on (``merged_paths``)."""
     for vid in list(ctl.merging):
         r = res.get(vid)
-        how = ctl.merging[vid]
         if r is None:
             del ctl.merging[vid]
             continue
         if ctl.lane_map[r[LANE]][0] != 0:
-            if how == "gap?":
-                ctl.stats.merged_gap += 1
-                veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
-                veh_api.setSpeed(vid, -1)
-                ctl.merging[vid] = "gap"
-            elif how == "plan":
-                ctl.stats.merged_plan += 1
-                ctl.merging[vid] = "done"
-            elif how == "free":
-                ctl.stats.merged_free += 1
-                ctl.merging[vid] = "done"
-            elif how == "lc":
-                ctl.stats.merged_lc2013 += 1
-                ctl.merging[vid] = "gap"
+            ctl.stats.merged_plan += 1
+            ctl.stats.merged_paths[ctl.merging.pop(vid)] += 1
             ctl.waiting.discard(vid)
-        elif how == "gap?":
-            ctl.merging.pop(vid)  # SUMO did not change lanes: judged again from scratch
-    for vid in [v for v, h in ctl.merging.items() if h in ("gap", "done")]:
-        r = res.get(vid)
-        if r is None or ctl.lane_map[r[LANE]][1] > 0.0 or r[POS] > 50.0:
-            del ctl.merging[vid]
 
 
 def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:

@@ -3,9 +3,10 @@
 The whole state (R and every mainline vehicle up to ``MAIN_ZONE_HI``) is checked against
 the proofs' domain (``strategies.domain.in_domain``) and counted (``out_of_domain``,
 ``adopted_out_of_domain``): SPEC §3, a decision outside it is counted, never silently
-taken.  The candidates p are tried in the §3.2.1 order; each candidate's plan is
-``strategies.controllers.decide`` and, as in ``strategies.controllers.plan``, it must keep
-``strategies.safety.traffic_conditions`` against the whole state.  The experiment adds
+taken.  The candidates p are tried in the §3.2.1 order, then the gaps of the outer lane
+(``gap.accept``); each plan is ``strategies.controllers.decide`` and, as in
+``strategies.controllers.plan``, it must keep ``strategies.safety.traffic_conditions``
+against the whole state.  The experiment adds
 filters of its own (module docstring of ``scenarios.experiment``), each counted.
 """
 
@@ -26,7 +27,7 @@ from strategies.controllers import decide
 from strategies.domain import in_domain
 from strategies.plan import LANES, Plan
 from strategies.safety import failing, traffic_conditions
-from strategies.state import MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
+from strategies.state import MergeState, Neighbourhood, Vehicle, candidates, gaps, neighbourhood
 
 if TYPE_CHECKING:
     from scenarios.experiment.driver import Preemptive
@@ -163,41 +164,53 @@ def ask(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: Lan
             first_reason = first_reason or "candidate budget"
             break
         nb = neighbourhood(state, p)
+        why = adopt_if(ctl, veh_api, decide(FLOAT, P, nb, "reference"), state, t, k, R, res, rows, inside)
+        if why is None:
+            st.candidate_rank[str(n_cand)] += 1
+            return True
+        if first_reason is None:
+            first_reason = why_not(ctl, nb) if why == "infeasible" else why
+    # No candidate p: the gaps of the outer lane (gap.accept), as ``controllers.plan``.
+    for nb in gaps(state):
         pl = decide(FLOAT, P, nb, "reference")
-        why = reject(ctl, pl, state, t, R, res, rows)
-        if why is not None:
-            if first_reason is None:
-                first_reason = why_not(ctl, nb) if why == "infeasible" else why
-            continue
-        assert pl is not None
-        release = t + last_time(pl, P) + RELEASE_AFTER
-        shared = set(pl.ids) & ctl.owner.keys()
-        touched = ctl.chain(pl, t, release, shared)
-        if touched is None:
-            st.rejected_cross += 1
-            first_reason = first_reason or "conflicts with a running plan"
-            continue
-        st.chained += bool(ctl.active)
-        st.takeovers += len(shared)
-        ctl.adopt(veh_api, pl, R, t, k, shared)
-        for a in touched:
-            ctl.hold(a, release)
-        st.candidate_rank[str(n_cand)] += 1
-        st.adopted += 1
-        st.adopted_out_of_domain += not inside
-        st.paths["/".join(pl.path)] += 1
-        ctl.still_since.pop(R, None)
-        return True
+        if adopt_if(ctl, veh_api, pl, state, t, k, R, res, rows, inside) is None:
+            return True
     if cands is None:
         st.undefined += 1
         first_reason = "undefined: R at rest upstream of the acceleration lane"
     st.fallback += 1
-    st.fail_reasons[first_reason or "no mainline vehicle"] += 1
+    st.fail_reasons[first_reason or "no gap either"] += 1
     if R not in ctl.had_fallback:
         ctl.had_fallback.add(R)
         st.ramp_vehicles_fallback += 1
     ctl.waiting.add(R)
     return False
+
+
+def adopt_if(ctl: Preemptive, veh_api: Any, pl: Plan | None, state: MergeState, t: float, k: int, R: str,
+             res: Results, rows: LaneRows, inside: bool) -> str | None:
+    """Adopt ``pl`` unless the experiment's checks refuse it (``reject``, ``Preemptive.chain``);
+    None if adopted, else why not (counted)."""
+    st = ctl.stats
+    why = reject(ctl, pl, state, t, R, res, rows)
+    if why is not None:
+        return why
+    assert pl is not None
+    release = t + last_time(pl, ctl.P) + RELEASE_AFTER
+    shared = set(pl.ids) & ctl.owner.keys()
+    touched = ctl.chain(pl, t, release, shared)
+    if touched is None:
+        st.rejected_cross += 1
+        return "conflicts with a running plan"
+    st.chained += bool(ctl.active)
+    st.takeovers += len(shared)
+    ctl.adopt(veh_api, pl, R, t, k, shared)
+    for a in touched:
+        ctl.hold(a, release)
+    st.adopted += 1
+    st.adopted_out_of_domain += not inside
+    st.paths["/".join(pl.path)] += 1
+    return None
 
 
 def reject(ctl: Preemptive, pl: Plan | None, state: MergeState, t: float, R: str,

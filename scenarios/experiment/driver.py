@@ -20,11 +20,11 @@ import math
 from typing import Any
 
 from scenarios.experiment.bookkeeping import decide_ramp, merged, relax_gaps
-from scenarios.experiment.gap_accept import gap_accept
 from scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
 from scenarios.experiment.plans import HOLD_MAX, RELEASE_AFTER, Active, compatible, last_time
 from scenarios.experiment.shielding import Move, Shield
 from scenarios.experiment.stats import ControlStats
+from scenarios.experiment.waiting import wait
 from scenarios.network import Geometry, float_at_most
 from scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
 from scenarios.replay_sumo import LANE, POS, SPEED, Results
@@ -51,11 +51,9 @@ class Preemptive:
         self.braking: set[str] = set()  # out of every plan, braking under the shield until in Inv
         self.rows: LaneRows = [[], [], []]  # the last step's vehicles per lane (``after_step``)
         self.next_ask: dict[str, float] = {}
-        self.still_since: dict[str, float] = {}
-        self.waiting: set[str] = set()  # ramp vehicles in fallback: IDM + gap acceptance
+        self.waiting: set[str] = set()  # ramp vehicles in no plan: they follow ``fallback``
         self.had_fallback: set[str] = set()
-        self.free: set[str] = set()  # ramp vehicles released to LC2013
-        self.merging: dict[str, str] = {}  # ramp vehicle -> how it is entering the outer lane
+        self.merging: dict[str, str] = {}  # ramp vehicle under a plan -> its case path
         self.relax_new: set[str] = set()
         self.relax: dict[str, tuple[float, float, float]] = {}  # vid -> (t0, tau0, minGap0)
         self.stats = ControlStats()
@@ -76,11 +74,10 @@ class Preemptive:
     def classify(self, a: str, b: str) -> dict[str, Any]:
         """Who was under control when ``a`` and ``b`` touched: ``same_plan`` (the plan
         itself is unsafe), ``two_plans``, ``plan_vs_free`` (one planned, one not),
-        ``shield`` (one braking under the shield), ``waiting`` (a ramp vehicle in fallback or
-        just merged by gap acceptance), ``free``."""
+        ``shield`` (one braking under the shield), ``waiting`` (a ramp vehicle following
+        ``fallback``), ``free``."""
         oa, ob = self.owner.get(a), self.owner.get(b)
-        ga = a in self.waiting or self.merging.get(a) == "gap"
-        gb = b in self.waiting or self.merging.get(b) == "gap"
+        ga, gb = a in self.waiting, b in self.waiting
         if oa is not None and oa is ob:
             kind = "same_plan"
         elif oa is not None and ob is not None:
@@ -127,10 +124,7 @@ class Preemptive:
                 st.intervene(why)
                 back[id(self.owner[vid])] = self.owner[vid]
         mine = {m.vid: m for m in moves}
-        # Gap acceptance's merges of this step enter the outer lane too: the planned
-        # vehicles behind were in Inv with them (``gap_accept``), and monitor them from now.
-        entering = (*moves, *(Move(vid, self.vtypes[vid], *self.where_speed(res, vid), 1)
-                              for vid, how in self.merging.items() if how == "gap?" and vid in res))
+        entering = tuple(moves)
         commands: dict[str, float] = {}
         for vid, (v_next, a) in planned.items():
             if id(self.owner[vid]) in back:
@@ -164,9 +158,6 @@ class Preemptive:
             veh_api.changeLane(m.vid, int(lane_id.rpartition("_")[2]), 0.0)
             tr.requested = True
         self.shield_brakes(veh_api, res, t, braked)
-        for vid in self.merging:
-            if self.merging[vid] == "gap?" and vid in res:  # gap acceptance decided last step
-                veh_api.changeLane(vid, 1, 0.0)
 
     def shield_brakes(self, veh_api: Any, res: Results, t: float, braked: set[str]) -> None:
         """Vehicles under the shield out of every plan: released in Inv, else braking at b_f
@@ -226,8 +217,7 @@ class Preemptive:
         veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
         if not on_ramp:
             self.relax_new.add(vid)
-        keep = on_ramp and vid not in self.free
-        veh_api.setLaneChangeMode(vid, LC_MODE_PLAN if keep else LC_MODE_DEFAULT)
+        veh_api.setLaneChangeMode(vid, LC_MODE_PLAN if on_ramp else LC_MODE_DEFAULT)
 
     def adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int, shared: set[str]) -> Active:
         """Put ``p``'s vehicles under it (``shared`` ones are taken over from running plans)."""
@@ -247,7 +237,7 @@ class Preemptive:
             veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
         self.active.append(act)
         self.waiting.discard(R)
-        self.merging[R] = "plan"
+        self.merging[R] = "/".join(p.path)
         return act
 
     def keeps_speed(self, pl: Plan, R: str) -> bool:
@@ -332,5 +322,5 @@ class Preemptive:
             self.end_plan(veh_api, act, res, t, normal=True)
         merged(self, veh_api, res)
         decide_ramp(self, veh_api, t, k, res, rows)
-        gap_accept(self, veh_api, res, rows)
+        wait(self, veh_api, res, rows)
         relax_gaps(self, veh_api, t, k, res, rows)

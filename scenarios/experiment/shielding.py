@@ -13,8 +13,6 @@ The driver (``scenarios.experiment.driver``) applies its answers:
   shield is in Inv behind it (it then monitors the mover from this step on: ``Move``), and
   its nearest unplanned new follower keeps its own Safe_ρ for any command up to its A_f
   (SUMO's driver picks that command; Safe_ρ is monotone in it).
-* ``entry_ok``: the same Inv condition for a vehicle gap acceptance puts in front of a
-  vehicle under the shield (a cut-in is an entry too).
 
 Vehicles farther than ``strategies.shield.reach_gap`` are skipped: beyond it no pair can
 fail, so the answers are those of ``command_lane`` over everyone ahead.
@@ -115,17 +113,3 @@ class Shield:
                 if not safe_step(FLOAT, P, ft, m.vtype, g, v_f, m.v, self.accel[ft]):
                     return "lane_change.follower"
         return None
-
-    def entry_ok(self, rows: LaneRows, res: Results, li: int, vid: str, x: float, v: float,
-                 under: set[str]) -> bool:
-        """Every vehicle behind ``vid`` (at x, speed v) in lane ``li`` that is under a plan
-        or the shield is in Inv behind it."""
-        row, vt = rows[li], self.vtypes[vid]
-        for x_f, fid in reversed(row[:bisect_left(row, (x, vid))]):
-            g = x - self.length[vt] - x_f
-            if g > self.far + EPS:
-                break
-            if fid in under and fid != vid and not inv(FLOAT, self.P, self.vtypes[fid], vt, g,
-                                                       res[fid][SPEED], v):
-                return False
-        return True

@@ -24,7 +24,7 @@ class ControlStats:
     adopted_out_of_domain: int = 0  # adopted plans decided on such a state
     adopted: int = 0  # plans adopted (each merges one ramp vehicle)
     chained: int = 0  # of those, adopted while another plan was running (cross-checked)
-    fallback: int = 0  # decisions with no adoptable plan: R waits (IDM + gap acceptance)
+    fallback: int = 0  # decisions with no adoptable plan: R follows ``fallback`` (``waiting``)
     no_candidate: int = 0  # no mainline vehicle at all in the control zone
     undefined: int = 0  # a formula undefined at this state (counted per candidate)
     rejected_locked: int = 0  # feasible plans skipped: they name the R of a running plan
@@ -39,22 +39,17 @@ class ControlStats:
     rejected_late: int = 0  # feasible plans skipped: R could not stop before L_b if blocked at x_merge
     waited_behind: int = 0  # ramp vehicles put in fallback unasked: an unplanned one was ahead (FIFO)
     relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
-    gap_accepts: int = 0  # fallback merges into a gap that is already safe
-    gap_refused_entry: int = 0  # gaps gap acceptance left: a vehicle behind under the shield not in Inv
-    forced_releases: int = 0  # waiting R at rest for STUCK_RELEASE s, released to LC2013
     handed_back: int = 0  # plans the shield handed back (``shield`` counts per vehicle, so ≥ this)
     shield_brake_steps: int = 0  # vehicle-steps braked at b_f by the shield
     lane_failures: int = 0
-    merged_plan: int = 0  # ramp vehicles that entered the outer lane by a plan
-    merged_gap: int = 0  # … by gap acceptance
-    merged_free: int = 0  # … by LC2013 after a forced release
-    merged_lc2013: int = 0  # … by LC2013 while waiting (no planned vehicle beside it)
+    merged_plan: int = 0  # ramp vehicles that entered the outer lane (every one by a plan)
     ramp_vehicles_fallback: int = 0  # ramp vehicles that had at least one fallback
     max_divergence_m: float = 0.0
     candidate_cap: int = 0  # decisions that stopped at MAX_CANDIDATES candidates
     shield: Counter[str] = field(default_factory=Counter)  # interventions by reason
     candidate_rank: Counter[str] = field(default_factory=Counter)  # §3.2.1 rank of the adopted p
     paths: Counter[str] = field(default_factory=Counter)  # case paths of the adopted plans
+    merged_paths: Counter[str] = field(default_factory=Counter)  # … of the plans merges were made on
     fail_reasons: Counter[str] = field(default_factory=Counter)  # first failing check, §3.2.1 p
     failures: list[dict[str, Any]] = field(default_factory=list)
 
@@ -65,11 +60,12 @@ class ControlStats:
 
     def summary(self) -> dict[str, Any]:
         """The run's ``control`` block: every counter, the counters by key in a fixed order."""
-        counters = ("shield", "candidate_rank", "paths", "fail_reasons", "failures")
+        counters = ("shield", "candidate_rank", "paths", "merged_paths", "fail_reasons", "failures")
         out: dict[str, Any] = {k: v for k, v in asdict(self).items() if k not in counters}
         out["shield"] = {r: self.shield[r] for r in SHIELD_REASONS}
         out["candidate_rank"] = {k: self.candidate_rank[k] for k in sorted(self.candidate_rank, key=int)}
         out["paths"] = dict(sorted(self.paths.items()))
+        out["merged_paths"] = dict(sorted(self.merged_paths.items()))
         out["fail_reasons"] = dict(sorted(self.fail_reasons.items(), key=lambda kv: (-kv[1], kv[0])))
         out["failures"] = self.failures[:20]
         out["max_divergence_m"] = round(self.max_divergence_m, 4)

@@ -1,0 +1,34 @@
+"""A ramp vehicle without a plan follows ``reference``'s ``fallback`` (the proved one).
+
+Every step, a waiting R (in no plan: its last decision fell back, or an unplanned ramp
+vehicle is ahead of it) is commanded the speed ``strategies.controllers.fallback`` plans
+for it one step on from its present state: it keeps its speed, then brakes to rest where
+``gap.accept`` can still start from rest (``strategies.accept.wait_at``).  SUMO's
+default speed mode stays on for it, so its safe speed behind a ramp vehicle ahead can
+only make it slower — more conservative than the plan, never faster.  It never changes
+lanes on its own (lane-change mode 0): every merge is a decision of ``reference``
+(SPEC §3 ``merge.proved``), asked again every second.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from scenarios.experiment.observe import LaneRows
+from scenarios.replay_sumo import SPEED, Results
+from strategies.arith import FLOAT
+from strategies.controllers import fallback
+from strategies.state import Vehicle
+
+if TYPE_CHECKING:
+    from scenarios.experiment.driver import Preemptive
+
+
+def wait(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:
+    """One step of ``fallback`` for every waiting ramp vehicle."""
+    for x_R, R in rows[0]:
+        if R not in ctl.waiting or R in ctl.owner:
+            continue
+        v_R = res[R][SPEED]
+        traj = fallback(FLOAT, ctl.P, Vehicle(R, ctl.vtypes[R], "ramp", x_R, v_R)).vehicles[0].traj
+        veh_api.setSpeed(R, min(ctl.v_max, max(0.0, traj.speed(FLOAT, ctl.dt))))
