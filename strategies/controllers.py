@@ -43,33 +43,32 @@ def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan | N
 def fallback(ar: Arith, P: Params, R: Vehicle, controller: str = "reference") -> Plan:
     """``fallback``: R never forces its way in.  It drives on to rest where gap.accept
     can still start from rest (``accept.wait_at``), at the comfortable rate
-    b = ``P.fallback_decel``: below v_ramp it speeds up at b towards v_ramp (a queue that
-    stopped it upstream lets it roll on), at or above it keeps its speed, and it brakes
-    at b so as to rest at x_stop (harder, up to its maximum, if it is already too close);
-    it is re-planned later: the replay and the experiment ask again every second.
+    b = ``P.fallback_decel``: slower than v_top it speeds up at b to v_top and cruises
+    (a queue that stopped it upstream lets it roll on), else it keeps its speed; then it
+    brakes at b so as to rest at x_stop (harder, up to its maximum, if it is already too
+    close).  It is re-planned later: the replay and the experiment ask again every second.
 
-    Speeding up from v_0 and braking at b meet at v_p² = (2 b (x_stop − x_R) + v_0²)/2
-    (Eq (14) both ways); above v_ramp R cruises at v_ramp in between."""
+    With d = x_stop − x_R and X = b d + v_0²/2 (speeding up from v_0 and braking at b
+    meet at v_p² = X, Eq (14) both ways), v_top = min(v_ramp, X / v_ramp): then
+    v_top² ≤ X, so R has room to speed up and brake, without a square root."""
     zero = ar.num(0)
     x_stop = ar.num(wait_at(P, R.vtype))
     b, c = ar.num(P.fallback_decel), ar.num(1 / (2 * P.fallback_decel))
     room = x_stop - R.x
     if ar.decide(ar.le(R.v * R.v * c, room), "fallback.room"):
         v_c = ar.num(P.v_ramp)
-        if ar.decide(ar.le(v_c, R.v), "fallback.cruise"):  # keep its speed, then brake
-            t_b = ar.div(room - R.v * R.v * c, R.v, "fallback")
-            segs = ((zero, zero), (t_b, -b), (t_b + ar.div(R.v, b, "fallback"), zero))
-        else:
-            v_p2 = (2 * b * room + R.v * R.v) * ar.num(Fraction(1, 2))
-            if ar.decide(ar.le(v_p2, v_c * v_c), "fallback.short"):  # no room to reach v_ramp
-                v_p = ar.sqrt(v_p2, "fallback")
-                t_1 = ar.div(v_p - R.v, b, "fallback")
-                segs = ((zero, b), (t_1, -b), (t_1 + ar.div(v_p, b, "fallback"), zero))
-            else:
-                t_1 = ar.div(v_c - R.v, b, "fallback")
-                cruise = room - (v_c * v_c - R.v * R.v) * c - v_c * v_c * c
-                t_2 = t_1 + ar.div(cruise, v_c, "fallback")
-                segs = ((zero, b), (t_1, zero), (t_2, -b), (t_2 + ar.div(v_c, b, "fallback"), zero))
+        v_top = ar.min(v_c, ar.div(b * room + R.v * R.v * ar.num(Fraction(1, 2)), v_c, "fallback"))
+        if ar.decide(ar.le(v_top, R.v), "fallback.keep"):  # keep its speed, then brake
+            if ar.decide(ar.lt(zero, R.v), "fallback.moving"):
+                t_b = ar.div(room - R.v * R.v * c, R.v, "fallback")
+                segs = ((zero, zero), (t_b, -b), (t_b + ar.div(R.v, b, "fallback"), zero))
+            else:  # v_top = 0: at rest at x_stop already
+                segs = ((zero, zero),)
+        else:  # speed up to v_top, cruise, brake
+            t_1 = ar.div(v_top - R.v, b, "fallback")
+            cruise = room - (v_top * v_top - R.v * R.v) * c - v_top * v_top * c
+            t_2 = t_1 + ar.div(cruise, v_top, "fallback")
+            segs = ((zero, b), (t_1, zero), (t_2, -b), (t_2 + ar.div(v_top, b, "fallback"), zero))
     else:  # too close to rest at x_stop comfortably
         b_max = ar.num(P.types[R.vtype].decel)
         b_c = ar.min(ar.div(R.v * R.v, 2 * room, "fallback"), b_max) if ar.decide(

@@ -13,6 +13,7 @@ from fractions import Fraction as F
 
 import pytest
 
+from strategies.accept import wait_at
 from strategies.arith import FLOAT, ExactArith
 from strategies.controllers import fallback, plan
 from strategies.domain import Domain, in_domain
@@ -96,12 +97,20 @@ def test_r_at_rest_on_the_acceleration_lane_plans_or_falls_back(R: Spec, outer: 
         assert pl.v_merge.lo >= P.v_min and 0 <= pl.merge_x.lo <= P.L_b
 
 
-def test_fallback_of_r_at_rest_stays_at_rest() -> None:
+def test_fallback_of_r_at_rest_rolls_on_to_its_wait_point() -> None:
+    # Before the wait point R at rest rolls on at the comfortable rate, no faster than
+    # v_ramp, and rests exactly there; past it, it stays where it is.
+    stop = wait_at(P, "CAT")
     for x in (F(-400), F(-30), F(0), F(150), P.L_b):
         pl = fallback(EX, P, Vehicle("R", "CAT", "ramp", EX.num(x), EX.num(0)))
         ps = pl.vehicle("R").traj.pieces(EX)
-        assert pl.path == ("fallback",) and all(pc.v.lo == 0 and pc.a.lo == 0 for pc in ps)
-        assert failing(EX, P, pl) == []
+        assert pl.path == ("fallback",) and failing(EX, P, pl) == []
+        assert ps[-1].v.lo == ps[-1].v.hi == 0 and ps[-1].a.lo == 0
+        if x < stop:
+            assert ps[-1].x.lo == ps[-1].x.hi == stop
+            assert max(pc.v.hi for pc in ps) <= P.v_ramp and max(pc.a.hi for pc in ps) == P.fallback_decel
+        else:
+            assert all(pc.v.hi == 0 for pc in ps) and ps[-1].x.lo == x
 
 
 def test_mainline_at_rest() -> None:
