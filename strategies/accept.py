@@ -6,7 +6,9 @@ Trusted core, over the arithmetic interface like ``cases``.  R keeps its nominal
 at a constant rate to a target speed v* (Eq (13), (14) with the gap's leader l in the
 role of the matched vehicle):
 
-    v* = max(v_min, v_l)  (a leader l),   v* = v_max  (no leader);
+    v* = min(v_max − ε, max(v_min, v_l − ε))  (a leader l),   v* = v_max − ε  (no leader),
+
+ε = ``speed_order`` (Ref-13);
 
 with a = +A_R when v_0 ≤ v* and a = −A_R otherwise (the type's acceleration as a
 comfortable rate), reached at t_r = t_r^normal + |v* − v_0| / A_R, held after.  R
@@ -40,19 +42,26 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
     ar, P, R, lead, follow = x.ar, x.P, nb.R, nb.pm1, nb.pp1
     x.require(reaches(ar, R), "R reaches the acceleration lane")  # Ref-15: Eq (19) at v_0 = 0
     zero, v_min, a_R = x.c(0), x.c(P.v_min), x.accel(R)
-    v_star = x.c(P.v_max) if lead is None else ar.max(v_min, lead.v)
+    # Ref-13: below v_max and the leader's speed by ``speed_order``, so that no float
+    # rounding puts R's planned speed above v_max or decides its tail behind l.
+    tie = x.c(P.speed_order)
+    cap = x.c(P.v_max) - tie
+    v_star = cap if lead is None else ar.min(cap, ar.max(v_min, lead.v - tie))
     t_n = t_normal(ar, R)
+    # x_merge in closed form (Eq (14)) from the start of the lane, not read off the
+    # trajectory: R merging on reaching the lane is at x = 0 exactly over floats too.
+    x_start = ar.max(R.x, zero)
     if ar.decide(ar.le(R.v, v_star), "accept.speed_up"):
         a, t_r = a_R, t_n + ar.div(v_star - R.v, a_R, "(13)")
         t_m = t_n + ar.max(zero, ar.div(v_min - R.v, a_R, "(13)"))
         v_m = ar.max(R.v, v_min)
+        x_m = x_start + ar.div(v_m * v_m - R.v * R.v, 2 * a_R, "(14)")
     else:
         a, t_r = -a_R, t_n + ar.div(R.v - v_star, a_R, "(13)")
-        t_m, v_m = t_n, R.v
+        t_m, v_m, x_m = t_n, R.v, x_start
     traj = x.ramp_profile(R, t_n, a, t_r)
     plan = Plan(x.controller, tuple(x.path), True, (planned(R, "ramp", traj, t_m, "outer"),),
-                merge_time=t_m, merge_x=traj.position(ar, t_m), order={"ramp": (R.id,), "outer": (R.id,)},
-                v_merge=v_m)
+                merge_time=t_m, merge_x=x_m, order={"ramp": (R.id,), "outer": (R.id,)}, v_merge=v_m)
     vp, H = plan.vehicles[0], horizon(ar, P, plan)
     lv = None if lead is None else outside(ar, lead, "outer")
     fv = None if follow is None else outside(ar, follow, "outer")
