@@ -59,6 +59,9 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
     else:
         a, t_r = -a_R, t_n + ar.div(R.v - v_star, a_R, "(13)")
         t_m, v_m, x_m = t_n, R.v, x_start
+    # SUMO changes lanes only from the acceleration lane itself: a merge planned at x = 0
+    # was made at the lane end in a replay.  R's whole body must be on it.
+    x.require(ar.le(x.length(R), x_m), "R's body on the acceleration lane at the merge")
     traj = x.ramp_profile(R, t_n, a, t_r)
     plan = Plan(x.controller, tuple(x.path), True, (planned(R, "ramp", traj, t_m, "outer"),),
                 merge_time=t_m, merge_x=x_m, order={"ramp": (R.id,), "outer": (R.id,)}, v_merge=v_m)

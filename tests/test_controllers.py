@@ -36,8 +36,8 @@ PATHS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "catcat-ramp-adjust-follow-decel": (("catcat.ramp_adjust", "ramp.follow_decel"), ("catcat.ramp_adjust",)),
     "cav-ramp-adjust": (("cav.ramp_adjust",), ("cav.ramp_adjust",)),
     "cav-ramp-adjust-follow-decel": (("cav.ramp_adjust", "ramp.follow_decel"), ("cav.ramp_adjust",)),
-    "fallback": (("fallback",), ("ramp.adjust",)),
-    "gap-accept": (("gap.accept",), ("ramp.adjust", "ramp.follow_decel")),
+    "fallback": (("fallback",), (LC, NL)),
+    "gap-accept": (("gap.accept",), (LC, NL)),
     "lc-direct-gap-both": ((LC, "gap.both"), (LC, "gap.follow_decel")),
     "lc-direct-gap-follow-decel": ((LC, "gap.follow_decel"), (LC, OK)),
     "lc-direct-gap-lead-accel": ((LC, "gap.lead_accel"), ("ramp.adjust",)),
@@ -109,7 +109,8 @@ def test_corpus_reference_plan_passes_exact_check(path: Path) -> None:
     huge = replace(P_s, plan_margin=F(10**4))
     if pl.path == ("gap.accept",):
         names = [n for n, c in traffic_conditions(EX, huge, pl, state(scn, exact=True)) if not c]
-        assert {"traffic:outer:R~p", "traffic:outer:R~pp1"} <= set(names), names
+        outer = {f"traffic:outer:R~{v.id}" for v in scn.vehicles if v.lane == "outer"}
+        assert outer and outer <= set(names), names
     elif pl.path != ("fallback",):
         gaps = [n for n in failing(EX, huge, pl) if n.startswith("gap:")]
         assert any("R" in n.split(":")[2].split("->") for n in gaps), gaps  # R's merge gap is checked

@@ -50,7 +50,9 @@ def test_reference_is_safe(results, path: Path) -> None:
     assert res["verdict"] == "safe" and res["merged"]
     assert res["collisions"] == [] and res["gap_violations"] == []
     assert res["plan_divergence_m"] <= 0.05
-    assert res["min_gap"]["value"] >= 1.24
+    # None: no two vehicles ever shared a SUMO lane (gap-accept.json: R merges onto the
+    # lane after the merge area, p stays behind it on the one before)
+    assert res["min_gap"]["value"] is None or res["min_gap"]["value"] >= 1.24
     # the replay takes the path the corpus file is about (fallback: then a real plan)
     scn = load(path)
     first = scn.description.split("reference path: ")[1].split(";")[0]

@@ -72,6 +72,10 @@ def draw(rng: random.Random, family: str) -> list[ScenarioVehicle]:
     if family == "fallback":
         R = ScenarioVehicle("R", r_type, "ramp", r2(rng.uniform(-250, -40)), r2(rng.uniform(16, 22)))
         v_p = r2(rng.uniform(15.5, 21))
+    if family == "accept":  # R on the acceleration lane: gap.accept merges there, not at x = 0
+        R = ScenarioVehicle("R", rng.choice(["CAV", "CAT"]), "ramp", r2(rng.uniform(10, 80)),
+                            r2(rng.uniform(12, 22)))
+        v_p = r2(rng.uniform(15.5, 21))
     _, t_r, x_m = ramp_arrival(FLOAT, DEFAULT, Vehicle("R", R.type, R.lane, R.x, R.v), v_p)
     x_p = r2(x_m - v_p * t_r + rng.uniform(-12, 12))
     L_p = float(TYPES[p_type].length)
@@ -173,7 +177,7 @@ def initial_gaps_ok(vs: list[ScenarioVehicle]) -> bool:
 
 
 FAMILY = {"ramp-adjust": "heavy", "ramp-adjust-follow-decel": "heavy", "catcat": "catcat", "cav": "cav",
-          "fallback": "fallback", "gap-accept": "fallback"}
+          "fallback": "fallback", "gap-accept": "accept"}
 
 
 def family_of(name: str) -> str:
