@@ -64,8 +64,8 @@ def test_shield_intervention_on_a_scripted_braking_leader(
     decisions = res["decisions"]
     first = {"t": 0.0, "vehicle": "R", "path": ["lc.direct", "gap.lead_accel"], "in_domain": True}
     assert decisions[0] == first
-    # R is asked again one second after the hand-back, then every second while it falls back.
-    assert decisions[1]["t"] == pytest.approx(1.7 + 1.0) and decisions[1]["path"] == ["fallback"]
+    # R is asked again one second after the hand-back and takes the gap as it is then.
+    assert decisions[1]["t"] == pytest.approx(1.7 + 1.0) and decisions[1]["path"] == ["gap.accept"]
     assert [d["t"] for d in decisions] == sorted({d["t"] for d in decisions})
     assert all(d["vehicle"] == "R" for d in decisions)
     # The result's path ends in the last decision (identical consecutive ones named once).
