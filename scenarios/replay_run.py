@@ -61,12 +61,14 @@ def merge_state(
 
 
 def decide(state: MergeState, controller: str, P: Params) -> Plan:
-    """The controller's decision for ``state.R``."""
+    """The controller's decision for ``state.R``: the zone coordinator
+    (``strategies.zone.coordinate``, as in the experiment) with R the one ramp vehicle."""
     from strategies.arith import Undefined
-    from strategies.controllers import plan as controller_plan
+    from strategies.zone import Zone, coordinate
 
     try:
-        return controller_plan(state, controller, P, FLOAT)
+        zone = Zone((state.R,), state.outer, state.inner, state.committed, state.fixed)
+        return coordinate(zone, controller, P, FLOAT)[0]
     except Undefined as exc:
         # A formula undefined in this state (e.g. R at rest) is no decision: R is held
         # and asked again later, the run ends in a non-safe verdict, it does not crash.

@@ -11,10 +11,16 @@ role of the matched vehicle):
 ε = ``speed_order`` (Ref-13);
 
 with a = +A_R when v_0 ≤ v* and a = −A_R otherwise (the type's acceleration as a
-comfortable rate), reached at t_r = t_r^normal + |v* − v_0| / A_R, held after.  R
-merges at the first instant it is on the acceleration lane at a speed Eq (15) admits:
+comfortable rate), from t_s until t_r = t_s + |v* − v_0| / A_R, held after.  R merges
+with its whole body on the acceleration lane (x_merge ≥ L_R) at a speed Eq (15) admits:
 
-    t_merge = t_r^normal + max(0, (v_min − v_0) / A_R),   v_merge = max(v_0, v_min).
+* v_0 ≥ v_min: R keeps v_0 until x = L_R, t_s = t_r^normal + max(0, L_R − x_0⁺) / v_0,
+  and merges then, v_merge = v_0;
+* v_0 < v_min (t_s = t_r^normal): on reaching v_min (Eq (13), (14)) if x ≥ L_R by then,
+  else at t_r if x ≥ L_R by then, else on reaching L_R at v* — each in closed form;
+* ``match`` (the gap's second try, ``state.gaps``): t_s = t_r^normal, and R merges at
+  v_merge = v* — at t_r if x ≥ L_R by then, else on reaching L_R.  Merging near the
+  leader's speed needs a far smaller gap than merging at v_min into faster traffic.
 
 The gap is accepted only if reference's checks hold against both neighbours exactly as
 against any other vehicle outside a plan (``safety.traffic_pair``: the gap at the check
@@ -49,20 +55,50 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
     v_star = cap if lead is None else ar.min(cap, ar.max(v_min, lead.v - tie))
     t_n = t_normal(ar, R)
     # x_merge in closed form (Eq (14)) from the start of the lane, not read off the
-    # trajectory: R merging on reaching the lane is at x = 0 exactly over floats too.
-    x_start = ar.max(R.x, zero)
-    if ar.decide(ar.le(R.v, v_star), "accept.speed_up"):
-        a, t_r = a_R, t_n + ar.div(v_star - R.v, a_R, "(13)")
-        t_m = t_n + ar.max(zero, ar.div(v_min - R.v, a_R, "(13)"))
-        v_m = ar.max(R.v, v_min)
-        x_m = x_start + ar.div(v_m * v_m - R.v * R.v, 2 * a_R, "(14)")
-    else:
-        a, t_r = -a_R, t_n + ar.div(R.v - v_star, a_R, "(13)")
-        t_m, v_m, x_m = t_n, R.v, x_start
+    # trajectory: R merging on reaching L_R is at x = L_R exactly over floats too.
     # SUMO changes lanes only from the acceleration lane itself: a merge planned at x = 0
     # was made at the lane end in a replay.  R's whole body must be on it.
-    x.require(ar.le(x.length(R), x_m), "R's body on the acceleration lane at the merge")
-    traj = x.ramp_profile(R, t_n, a, t_r)
+    x_start, L = ar.max(R.x, zero), x.length(R)
+    if nb.match:
+        # From the lane start R moves to v* (Eq (13), (14)), then merges: at t_r if its
+        # body is on the lane by then, else on reaching L_R at v*.
+        t_s, v_m = t_n, v_star
+        if ar.decide(ar.le(R.v, v_star), "accept.speed_up"):
+            a, t_r = a_R, t_n + ar.div(v_star - R.v, a_R, "(13)")
+        else:
+            a, t_r = -a_R, t_n + ar.div(R.v - v_star, a_R, "(13)")
+        x_r = x_start + ar.div(v_star * v_star - R.v * R.v, 2 * a, "(14)")
+        if ar.decide(ar.le(L, x_r), "accept.on_at_vstar"):
+            t_m, x_m = t_r, x_r
+        else:
+            t_m, x_m = t_r + ar.div(L - x_r, v_star, "accept"), L
+    elif ar.decide(ar.le(v_min, R.v), "accept.fast_enough"):
+        # Eq (15) holds at once: R keeps v_0 until its body is on the lane, merges, then
+        # moves to v*.
+        if ar.decide(ar.lt(x_start, L), "accept.body_on"):
+            t_s, x_m = t_n + ar.div(L - x_start, R.v, "accept"), L
+        else:
+            t_s, x_m = t_n, x_start
+        t_m, v_m = t_s, R.v
+        if ar.decide(ar.le(R.v, v_star), "accept.speed_up"):
+            a, t_r = a_R, t_s + ar.div(v_star - R.v, a_R, "(13)")
+        else:
+            a, t_r = -a_R, t_s + ar.div(R.v - v_star, a_R, "(13)")
+    else:
+        # v_0 < v_min <= v*: from the lane start R speeds up to v*; it merges on reaching
+        # v_min (Eq (13), (14)) if its body is on the lane by then, else at the first
+        # breakpoint where it is (t_r), else on reaching L_R at v* (no square root).
+        t_s, a, t_r = t_n, a_R, t_n + ar.div(v_star - R.v, a_R, "(13)")
+        x_v = x_start + ar.div(v_min * v_min - R.v * R.v, 2 * a_R, "(14)")
+        x_r = x_start + ar.div(v_star * v_star - R.v * R.v, 2 * a_R, "(14)")
+        if ar.decide(ar.le(L, x_v), "accept.on_at_vmin"):
+            t_m, v_m, x_m = t_n + ar.div(v_min - R.v, a_R, "(13)"), v_min, x_v
+        elif ar.decide(ar.le(L, x_r), "accept.on_at_vstar"):
+            t_m, v_m, x_m = t_r, v_star, x_r
+        else:
+            t_m, v_m, x_m = t_r + ar.div(L - x_r, v_star, "accept"), v_star, L
+    x.require(ar.le(L, x_m), "R's body on the acceleration lane at the merge")
+    traj = x.ramp_profile(R, t_s, a, t_r)
     plan = Plan(x.controller, tuple(x.path), True, (planned(R, "ramp", traj, t_m, "outer"),),
                 merge_time=t_m, merge_x=x_m, order={"ramp": (R.id,), "outer": (R.id,)}, v_merge=v_m)
     vp, H = plan.vehicles[0], horizon(ar, P, plan)

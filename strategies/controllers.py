@@ -6,6 +6,7 @@ explore; ``plan`` runs it over the §3.2.1 candidates of a whole traffic state.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from fractions import Fraction
 
 from .accept import accept, wait_at
@@ -18,7 +19,9 @@ from .safety import PLAN_CHECK, conditions, traffic_conditions
 from .state import MergeState, Neighbourhood, Vehicle, candidates, gaps, neighbourhood
 
 CONTROLLERS = ("paper", "reference")
-__all__ = ["CONTROLLERS", "PLAN_CHECK", "decide", "decide_or_fallback", "fallback", "plan"]
+#: A caller's extra test on a plan that passed every check (``plan``'s ``admit``).
+Admit = Callable[[Plan, MergeState], bool]
+__all__ = ["CONTROLLERS", "Admit", "PLAN_CHECK", "decide", "decide_or_fallback", "fallback", "plan"]
 
 
 def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan | None:
@@ -85,27 +88,40 @@ def decide_or_fallback(ar: Arith, P: Params, nb: Neighbourhood, controller: str)
     return plan if plan is not None else fallback(ar, P, nb.R, controller)
 
 
-def plan(state: MergeState, controller: str, P: Params = DEFAULT, ar: Arith = FLOAT) -> Plan:
+def plan(state: MergeState, controller: str, P: Params = DEFAULT, ar: Arith = FLOAT,
+         admit: Admit | None = None, budget: int | None = None) -> Plan:
     """The decision for ramp vehicle ``state.R`` over the whole state.
 
     ``paper`` cooperates with the §3.2.1 vehicle, whatever follows; ``reference`` tries
     the candidates in the same order and takes the first plan that is feasible for its
     neighbourhood (``decide``, what the shape proofs explore) and keeps the check spacing
     to every other vehicle of the state (``safety.traffic_conditions``, the pair lemma's
-    premise); if none does, the gaps of the outer lane front to back (``gap.accept``,
-    the same two checks), else ``fallback``.  No vehicle of ``state.fixed`` is ever p.
-    """
+    premise, along their own plans for vehicles on other decisions); if none does, the
+    gaps of the outer lane front to back (``gap.accept``, the same two checks), else
+    ``fallback``.  No vehicle of ``state.untouchable`` is ever p.
+
+    A caller may only narrow the choice, never widen it: ``admit`` refuses plans that
+    pass every check (the experiment's shield gates), ``budget`` tries at most that many
+    candidates.  Whatever is taken is still one of the proved decisions (a checked plan
+    of some candidate or gap, or ``fallback``)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}")
-    cands = [p for p in candidates(ar, P, state) if p.id not in state.fixed]
+    cands = [p for p in candidates(ar, P, state) if p.id not in state.untouchable]
     if not cands and controller == "paper":
         return Plan(controller, (), False, note="no mainline vehicle to cooperate with")
-    tries = [neighbourhood(state, p) for p in (cands if controller == "reference" else cands[:1])]
+    if controller == "paper":
+        cands = cands[:1]
+    elif budget is not None:
+        cands = cands[:budget]
+    tries = [neighbourhood(state, p) for p in cands]
     for nb in tries + (gaps(state) if controller == "reference" else []):
         result = decide(ar, P, nb, controller)
         if result is None:
             continue
-        if controller == "reference" and not all(c for _, c in traffic_conditions(ar, P, result, state)):
-            continue
+        if controller == "reference":
+            if not all(c for _, c in traffic_conditions(ar, P, result, state)):
+                continue
+            if admit is not None and not admit(result, state):
+                continue
         return result
     return fallback(ar, P, state.R, controller)

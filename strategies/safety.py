@@ -11,7 +11,7 @@ from __future__ import annotations
 from .arith import Arith, Bool, Num
 from .kinematics import Trajectory, common, gaps_hold
 from .params import Params
-from .plan import Plan, VehiclePlan
+from .plan import LANES, Plan, VehiclePlan
 from .shield import rooms_hold
 from .state import MergeState, Vehicle
 
@@ -26,10 +26,14 @@ def horizon(ar: Arith, P: Params, plan: Plan) -> Num | None:
 
 
 def occupancy(ar: Arith, P: Params, plan: Plan, vid: str, lane: str) -> tuple[Num, Num | None] | None:
-    """[enter, leave) of ``vid`` in ``lane`` (leave None: for good), widened by one
+    """[enter, leave) of ``plan``'s vehicle ``vid`` in ``lane`` (``lane_occupancy``)."""
+    return lane_occupancy(ar, P, plan.vehicle(vid), lane)
+
+
+def lane_occupancy(ar: Arith, P: Params, vp: VehiclePlan, lane: str) -> tuple[Num, Num | None] | None:
+    """[enter, leave) of ``vp`` in ``lane`` (leave None: for good), widened by one
     simulation step on the lane it leaves: a replay executes a lane change at the first
     step at or after its instant."""
-    vp = plan.vehicle(vid)
     if vp.lane == lane:
         return (ar.num(0), None if vp.lane_change is None else vp.lane_change + ar.num(P.step))
     if vp.to_lane == lane:
@@ -98,12 +102,14 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
 
 
 def pair_interval(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
-                  H: Num | None) -> tuple[Num, Num | None]:
+                  H: Num | None, committed: bool = False) -> tuple[Num, Num | None]:
     """Where both are in ``lane``, until H (None: for good); a vehicle outside the plan is
-    in ``lane`` throughout.  The interval of ``pair_holds`` (and of the proofs' closed form)."""
+    in ``lane`` throughout, unless ``committed``: then it follows its own lanes
+    (``lane_occupancy``).  The interval of ``pair_holds`` (and of the proofs' closed form)."""
     def occ(v: VehiclePlan) -> tuple[Num, Num | None]:
         if v.id not in plan.ids:
-            return (ar.num(0), None)
+            o = lane_occupancy(ar, P, v, lane) if committed else None
+            return (ar.num(0), None) if o is None else o
         o = occupancy(ar, P, plan, v.id, lane)
         if o is None:  # a caller's slip, not a pair that never meets: refuse, do not pass
             raise ValueError(f"{v.id} never uses lane {lane}")
@@ -116,12 +122,13 @@ def pair_interval(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: Vehicle
 
 
 def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
-               H: Num | None, room: bool = False) -> Bool:
+               H: Num | None, room: bool = False, committed: bool = False) -> Bool:
     """``fv`` keeps the check spacing behind ``lv`` wherever both are in ``lane`` until H
-    (None: for good), in closed form; a vehicle outside the plan is in ``lane`` throughout.
+    (None: for good), in closed form; a vehicle outside the plan is in ``lane`` throughout
+    (``committed``: in its own lanes, ``pair_interval``).
     ``room``: and Room_ρ of ``fv`` at that spacing (``shield.rooms_hold``, the braking
     model's plan-time condition)."""
-    lo, hi = pair_interval(ar, P, plan, lv, fv, lane, H)
+    lo, hi = pair_interval(ar, P, plan, lv, fv, lane, H, committed)
     L = ar.num(P.types[lv.vtype].length)
     if room:
         ok = rooms_hold(ar, P, lv.traj, fv.traj, L, lo, hi, fv.vtype, lv.vtype, None, check_spacing(ar, P))
@@ -145,17 +152,29 @@ def outside(ar: Arith, u: Vehicle, lane: str) -> VehiclePlan:
 
 
 def traffic_pair(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
-                 H: Num | None, vp: VehiclePlan) -> list[tuple[str, Bool]]:
+                 H: Num | None, vp: VehiclePlan, until: Num | None = None,
+                 committed: bool = False) -> list[tuple[str, Bool]]:
     """``fv`` behind ``lv`` in ``lane``, one of them the planned ``vp`` and the other outside
     the plan: until the hand-over H only (traffic outside the plan is IDM's afterwards),
     the gap (constant model) and the follower's Room_ρ (braking model; an unplanned
     follower's own, the responsible driver of SPEC §7), and at H the pair recoverable
-    (the domain's initial condition) if ``vp`` is still in the lane then."""
+    (the domain's initial condition) if ``vp`` is still in the lane then.
+    ``committed``: the other one follows its own plan (``state.Committed``) until
+    ``until``; the pair is checked along it until the earlier of H and ``until``, and
+    is recoverable then if both still share the lane."""
+    if until is not None:
+        H = until if H is None else ar.min(H, until)
     pair = f"{lane}:{fv.id}->{lv.id}"
-    out = [(f"gap:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H)),
-           (f"room:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H, room=True))]
+    out = [(f"gap:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H, committed=committed)),
+           (f"room:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H, room=True, committed=committed))]
     if H is not None and stays(vp, lane):
-        out.append((f"handover:{pair}", handover(ar, P, lv, fv, H)))
+        ok = handover(ar, P, lv, fv, H)
+        if committed:
+            other = fv if vp is lv else lv
+            o = lane_occupancy(ar, P, other, lane)
+            there = ar.le(o[0], H) if o[1] is None else ar.and_(ar.le(o[0], H), ar.lt(H, o[1]))
+            ok = ar.or_(ar.not_(there), ok)
+        out.append((f"handover:{pair}", ok))
     return out
 
 
@@ -163,23 +182,27 @@ def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> l
     """The plan against the whole state: every planned vehicle against every vehicle the
     plan leaves out that shares a lane with it (``traffic_pair``), ahead or behind —
     whichever is ahead at the start of their common interval, the gap check includes
-    that instant, so one of the two orders must hold throughout.
-    A plan that includes a vehicle no plan may include (``state.fixed``) fails."""
+    that instant, so one of the two orders must hold throughout.  A vehicle on another
+    decision (``state.committed``) is taken along its own trajectory and lanes, until
+    its plan releases it: the same pair check, so composition rests on the same lemma.
+    A plan that includes a vehicle no plan may include (``state.untouchable``) fails."""
     planned = set(plan.ids)
-    out: list[tuple[str, Bool]] = [(f"fixed:{v}", False) for v in sorted(planned & state.fixed)]
+    out: list[tuple[str, Bool]] = [(f"fixed:{v}", False) for v in sorted(planned & state.untouchable)]
     H = horizon(ar, P, plan)
+    known = {c.plan.id: c for c in state.committed}
     lanes = {"outer": state.outer, "inner": state.inner}
     for vp in plan.vehicles:
-        for lane, traffic in lanes.items():
+        for lane in LANES:
             if occupancy(ar, P, plan, vp.id, lane) is None:
                 continue
-            for u in traffic:
-                if u.id in planned:
-                    continue
-                up = outside(ar, u, lane)
-                ahead = [ar.and_(*[c for _, c in traffic_pair(ar, P, plan, lv, fv, lane, H, vp)])
+            others = [(outside(ar, u, lane), None, False) for u in lanes.get(lane, ())
+                      if u.id not in planned and u.id not in known]
+            others += [(c.plan, c.until, True) for c in state.committed
+                       if c.plan.id not in planned and lane_occupancy(ar, P, c.plan, lane) is not None]
+            for up, until, cm in others:
+                ahead = [ar.and_(*[c for _, c in traffic_pair(ar, P, plan, lv, fv, lane, H, vp, until, cm)])
                          for lv, fv in ((up, vp), (vp, up))]
-                out.append((f"traffic:{lane}:{vp.id}~{u.id}", ar.or_(*ahead)))
+                out.append((f"traffic:{lane}:{vp.id}~{up.id}", ar.or_(*ahead)))
     return out
 
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from .arith import Arith, Bool, Num
 from .params import Params
+from .plan import VehiclePlan
 
 
 @dataclass(frozen=True)
@@ -20,6 +21,17 @@ class Vehicle:
 
 
 @dataclass(frozen=True)
+class Committed:
+    """A vehicle whose motion from now on is another decision's: a plan already running
+    or decided before R's in the same round (``strategies.zone``), or a waiting ramp
+    vehicle's ``fallback``.  Its trajectory and lanes are seen from now (t = 0); it
+    follows them until ``until`` (s from now, its plan's release; None: for good)."""
+
+    plan: VehiclePlan
+    until: Num | None = None
+
+
+@dataclass(frozen=True)
 class MergeState:
     """Everything the roadside unit knows when it plans for the ramp vehicle R."""
 
@@ -29,6 +41,15 @@ class MergeState:
     # Vehicles no plan may include (SPEC §4 ``actions``: a scripted vehicle is traffic
     # outside every plan); they still count as traffic every plan is checked against.
     fixed: frozenset[str] = frozenset()
+    # Vehicles on other decisions (``Committed``): never part of R's plan, and checked
+    # against along their own trajectories, not at constant speed.  A committed
+    # mainline vehicle is also listed in ``outer`` / ``inner`` at its present state.
+    committed: tuple[Committed, ...] = ()
+
+    @property
+    def untouchable(self) -> frozenset[str]:
+        """Ids no plan for R may include: ``fixed`` and ``committed``."""
+        return self.fixed | {c.plan.id for c in self.committed}
 
 
 @dataclass(frozen=True)
@@ -38,7 +59,8 @@ class Neighbourhood:
 
     Without p (``gap``) it is the gap of ``gap.accept`` (SPEC §2): R with the outer-lane
     vehicles that would lead (``pm1``) and follow (``pp1``) it after its merge, either
-    or both absent, and no inner-lane vehicle."""
+    or both absent, and no inner-lane vehicle; ``match``: R takes the gap only once it
+    has reached its target speed v* (``accept``), not as early as Eq (15) allows."""
 
     R: Vehicle
     p: Vehicle | None
@@ -46,18 +68,20 @@ class Neighbourhood:
     pp1: Vehicle | None
     q: Vehicle | None
     qp1: Vehicle | None
+    match: bool = False
 
 
-def gap(R: Vehicle, lead: Vehicle | None, follow: Vehicle | None) -> Neighbourhood:
+def gap(R: Vehicle, lead: Vehicle | None, follow: Vehicle | None, match: bool = False) -> Neighbourhood:
     """The neighbourhood of ``gap.accept``: R between ``lead`` and ``follow`` (outer lane)."""
-    return Neighbourhood(R, None, lead, follow, None, None)
+    return Neighbourhood(R, None, lead, follow, None, None, match)
 
 
 def gaps(state: MergeState) -> list[Neighbourhood]:
-    """Every gap of the outer lane, front to back: before the first vehicle, between
-    each two, after the last; one empty gap on an empty lane."""
+    """Every gap of the outer lane, front to back (before the first vehicle, between
+    each two, after the last; one empty gap on an empty lane), each first as early as
+    Eq (15) allows, then at R's target speed (``match``)."""
     row: list[Vehicle | None] = [None, *sorted(state.outer, key=lambda v: (-float(v.x), v.id)), None]
-    return [gap(state.R, a, b) for a, b in zip(row, row[1:], strict=False)]
+    return [gap(state.R, a, b, m) for a, b in zip(row, row[1:], strict=False) for m in (False, True)]
 
 
 def t_normal(ar: Arith, R: Vehicle) -> Num:

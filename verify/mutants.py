@@ -140,7 +140,7 @@ CONTROLLER: tuple[Mutant, ...] = (
            (_e(A, "accept", "sub", old="ar.max(v_min, lead.v - tie)", new="lead.v"),),
            (66,), "gap.accept matches a leader slower than v_min", "speed: R merges below v_min (Eq 15)"),
     Mutant("accept.merge_at_lane_start",
-           (_e(A, "accept", "sub", old="t_n + ar.max(zero, ar.div(v_min - R.v, a_R, '(13)'))", new="t_n"),),
+           (_e(A, "accept", "sub", old="t_n + ar.div(v_min - R.v, a_R, '(13)')", new="t_n"),),
            (63,), "gap.accept merges on reaching the lane, at any speed", "speed: v_merge below v_min"),
     # ---- the case logic (cases.py) not masked by the plan check -------------------------
     Mutant("ramp.drop_require_vp_gt_v0", (_e(C, "ramp_adjust", "drop", old="x.require(ar.lt(v0, v_R)"),),

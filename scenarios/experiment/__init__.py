@@ -5,33 +5,25 @@
 ``preemptive``: the ``reference`` controller manages every ramp vehicle.  Choices (the
 paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
 
-* Decision point ``CONTROL_X`` = −300 m on the ramp.  Front to back, every ramp vehicle
-  past it that is in no plan is R and is handed to the controller (every
-  ``REPLAN_PERIOD`` s until a plan is adopted) with every mainline vehicle at
-  x ≤ ``MAIN_ZONE_HI``; FIFO: a ramp vehicle behind an unplanned one waits
-  (``waited_behind``).  Every such state is checked with ``strategies.domain.in_domain``
-  and counted (``out_of_domain``, ``adopted_out_of_domain``) — SPEC §3 (``decide``).
-* The candidates p are tried in the §3.2.1 order; a candidate's plan is
-  ``strategies.controllers.decide`` and must keep ``strategies.safety.traffic_conditions``
-  against the whole state, as in ``strategies.controllers.plan``.  When none is adopted,
-  ``fail_reasons`` names the first failing check of the §3.2.1 p (``decide.why_not``,
-  through ``strategies``' own functions).  A plan is adopted only if
-  - it names no other plan's ramp vehicle (``rejected_locked``);
-  - every running plan keeps its guarantees (``plans.compatible``): each of its vehicles
-    keeps the controller's check spacing to each vehicle of the new plan in every shared
-    lane up to the earlier release, closed form — mainline vehicles of a running plan may
-    be taken over by the new one (``takeovers``) only under this check (``rejected_cross``);
-  - the shield would not hand it back at once: every vehicle passes the monitor for its
-    first step (``rejected_entry``), and it would make the plan's lane changes on the
-    predicted state (``rejected_gate``, ``decide.gates_ok``);
-  - R could still stop before the lane end if its merge is not made (``rejected_late``),
-    no mainline vehicle is slowed below v_min (``rejected_slow``), and it ends within
-    ``MAX_PLAN_TIME`` (``rejected_long``).
-  At most ``MAX_CANDIDATES`` candidates are tried per decision (``candidate_cap``).
+* Decision point ``CONTROL_X`` = −300 m on the ramp.  Every ramp vehicle past it that is
+  in no plan is decided by the zone coordinator (``strategies.zone.coordinate``) as soon
+  as it is due (every ``REPLAN_PERIOD`` s until it has a plan), all due ones in one
+  round, front to back, with every mainline vehicle at x ≤ ``MAIN_ZONE_HI``.  Each
+  decision chains against every vehicle already on a decision (running plans until their
+  release, waiting ramp vehicles on ``fallback``, vehicles braking under the shield):
+  ``strategies.safety.traffic_conditions`` along their trajectories (``decide``).  Every
+  state is checked with ``strategies.domain.in_domain`` and counted (``out_of_domain``,
+  ``adopted_out_of_domain``) — SPEC §3.
+* The experiment only narrows the controller's choice (``controllers.plan``'s ``admit``
+  and ``budget``; whatever it takes is a checked candidate plan, a gap or ``fallback``):
+  the shield would not hand the plan back at once (``rejected_entry``) and would make
+  its lane changes on the predicted state (``rejected_gate``, ``decide.gates_ok``); no
+  mainline vehicle is slowed below v_min (``rejected_slow``); it ends within
+  ``MAX_PLAN_TIME`` (``rejected_long``); at most ``MAX_CANDIDATES`` candidates.
 * A plan is followed exactly by its vehicles (speed mode 32, lane-change mode 0,
   ``setSpeed`` each step from per-step samples, lane changes at the planned instants with
-  the replay's ``moveTo`` fix) until ``RELEASE_AFTER`` s after its last breakpoint / lane
-  change, and at least to t_merge + min(plan_hold, ``HOLD_CAP``).
+  the replay's ``moveTo`` fix) until its release (``strategies.zone.release``): its
+  last breakpoint / lane change, at least t_merge + ``decide.HOLD``.
 * The proved runtime shield of ``strategies.shield`` (SPEC §7, one implementation with the
   replay) guards every step (``driver``, ``shielding``): every vehicle under a plan is
   monitored against every vehicle ahead in its lane; a braking answer brakes it at b_f and
@@ -45,7 +37,8 @@ paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
   Fallback (nothing adoptable): R follows ``reference``'s ``fallback`` (``waiting``: the
   planned speed one step on, SUMO's safe speed behind a ramp leader may only lower it) and
   never changes lanes on its own; it is asked again every second.  Every merge is made on
-  an adopted plan and counted by its path (``merged_paths``: SPEC §3 ``merge.proved``).
+  an adopted plan and counted by its path (``merged_paths``); a ramp vehicle off the ramp
+  lane on no plan would be counted in ``unplanned_merges`` (SPEC §3 ``merge.proved``).
 
 Measurements (``measure``): delay Eq (33)–(34) over the measured section beside SUMO's
 tripinfo ``timeLoss``; average speed Eq (35), also per 30 s bin for Fig. 13; fuel;
@@ -54,21 +47,19 @@ SUMO's (contact only), once per pair.
 
 Modules by job: ``run`` (``RunSpec``, SUMO options, ``run``, the step loop), ``driver``
 (SUMO actuation of plans and the shield), ``shielding`` (the shield on SUMO states),
-``decide`` (one decision), ``plans`` (running plans side by side), ``bookkeeping`` (ramp
-order, merges, relaxed headways), ``waiting`` (fallback), ``measure``, ``stats``, ``observe``.
+``decide`` (one round of the zone coordinator), ``bookkeeping`` (who is due, merges,
+relaxed headways), ``waiting`` (fallback), ``measure``, ``stats``, ``observe``.
 """
 
 from __future__ import annotations
 
-from scenarios.experiment.bookkeeping import CONTROL_X
+from scenarios.experiment.decide import CONTROL_X
 from scenarios.experiment.driver import Preemptive
 from scenarios.experiment.measure import crossing, free_flow_time, mean_delay, mean_speed, section
-from scenarios.experiment.plans import compatible, handover_ok, rebase
 from scenarios.experiment.run import STRATEGIES, TIMING_KEYS, RunSpec, run
 from scenarios.experiment.stats import SHIELD_REASONS, ControlStats
 
 __all__ = [
     "CONTROL_X", "SHIELD_REASONS", "STRATEGIES", "TIMING_KEYS", "ControlStats", "Preemptive", "RunSpec",
-    "compatible", "crossing", "free_flow_time", "handover_ok", "mean_delay", "mean_speed", "rebase", "run",
-    "section",
+    "crossing", "free_flow_time", "mean_delay", "mean_speed", "run", "section",
 ]

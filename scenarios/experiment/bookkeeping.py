@@ -6,47 +6,41 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from scenarios.experiment.decide import ask
+from scenarios.experiment.decide import CONTROL_X, REPLAN_PERIOD, round_of
 from scenarios.experiment.observe import LaneRows
 from scenarios.replay_sumo import LANE, SPEED, Results
 
 if TYPE_CHECKING:
     from scenarios.experiment.driver import Preemptive
 
-CONTROL_X = -300.0  # m on the ramp: where R is handed to the controller
-REPLAN_PERIOD = 1.0
 RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
 
 
 def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:
-    """Front to back over the ramp vehicles past ``CONTROL_X``: each unplanned one is
-    asked (every ``REPLAN_PERIOD`` s) once every ramp vehicle ahead of it is planned;
-    until then it follows ``fallback`` (``waiting``)."""
-    blocked = False  # an unplanned ramp vehicle ahead: FIFO, no plan for the ones behind
-    for x_R, R in reversed(rows[0]):
-        if x_R < CONTROL_X:
-            break
-        if R in ctl.owner:
+    """Every ramp vehicle past ``CONTROL_X`` in no plan and not under the shield is
+    decided once it is due (every ``REPLAN_PERIOD`` s), all due ones in one round
+    (``decide.round_of``); until it has a plan it follows ``fallback`` (``waiting``)."""
+    due = []
+    for x_R, R in rows[0]:
+        if x_R < CONTROL_X or R in ctl.owner or R in ctl.braking:
             continue
-        if R in ctl.braking:  # out of the controller's hands for now
-            blocked = True
-            continue
-        if blocked:
-            if R not in ctl.waiting:
-                ctl.waiting.add(R)
-                ctl.stats.waited_behind += 1
-            continue
-        blocked = True
-        if t + 1e-9 < ctl.next_ask.get(R, -math.inf):
-            continue
-        ctl.next_ask[R] = t + REPLAN_PERIOD
-        if ask(ctl, veh_api, t, k, res, rows, R, x_R, res[R][SPEED]):
-            blocked = False
+        if t + 1e-9 >= ctl.next_ask.get(R, -math.inf):
+            ctl.next_ask[R] = t + REPLAN_PERIOD
+            due.append((x_R, R))
+    if due:
+        round_of(ctl, veh_api, t, k, res, rows, due)
 
 
-def merged(ctl: Preemptive, veh_api: Any, res: Results) -> None:
+def merged(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:
     """Ramp vehicles that have entered the outer lane leave the ramp bookkeeping; each
-    merge is counted by the case path of the plan it was made on (``merged_paths``)."""
+    merge is counted by the case path of the plan it was made on (``merged_paths``), and
+    a ramp vehicle found off the ramp lane without one is counted (``unplanned_merges``:
+    SPEC §3 ``merge.proved`` at run time, 0 by construction)."""
+    on_ramp = {vid for _, vid in rows[0]}
+    for vid in ctl.ramp_ids - on_ramp - ctl.merging.keys():
+        if vid in res:
+            ctl.stats.unplanned_merges += 1
+        ctl.ramp_ids.discard(vid)
     for vid in list(ctl.merging):
         r = res.get(vid)
         if r is None:
@@ -56,6 +50,7 @@ def merged(ctl: Preemptive, veh_api: Any, res: Results) -> None:
             ctl.stats.merged_plan += 1
             ctl.stats.merged_paths[ctl.merging.pop(vid)] += 1
             ctl.waiting.discard(vid)
+            ctl.ramp_ids.discard(vid)
 
 
 def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:

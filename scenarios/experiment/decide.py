@@ -1,13 +1,16 @@
-"""One decision of the ``preemptive`` strategy: ramp vehicle R handed to ``reference``.
+"""One round of decisions of the ``preemptive`` strategy: ``strategies.zone.coordinate``.
 
-The whole state (R and every mainline vehicle up to ``MAIN_ZONE_HI``) is checked against
-the proofs' domain (``strategies.domain.in_domain``) and counted (``out_of_domain``,
+Every ramp vehicle past ``CONTROL_X`` that is in no plan and due (asked at most every
+``REPLAN_PERIOD`` s) is decided in one round, front to back, by the zone coordinator,
+against every vehicle already on a decision (``committed``): the running plans'
+vehicles along their plans until their release, the waiting ramp vehicles along
+their ``fallback``, the vehicles braking under the shield along that braking, and the
+ramp vehicles short of the zone at their speed.  The mainline up to ``MAIN_ZONE_HI``
+is the state.  Each state is checked against the proofs' domain
+(``strategies.domain.in_domain``) and counted (``out_of_domain``,
 ``adopted_out_of_domain``): SPEC §3, a decision outside it is counted, never silently
-taken.  The candidates p are tried in the §3.2.1 order, then the gaps of the outer lane
-(``gap.accept``); each plan is ``strategies.controllers.decide`` and, as in
-``strategies.controllers.plan``, it must keep ``strategies.safety.traffic_conditions``
-against the whole state.  The experiment adds
-filters of its own (module docstring of ``scenarios.experiment``), each counted.
+taken.  The experiment only narrows the choice (``controllers.plan``'s ``admit`` and
+``budget``), each refusal counted: ``reject``.
 """
 
 from __future__ import annotations
@@ -17,33 +20,41 @@ import time
 from typing import TYPE_CHECKING, Any
 
 from scenarios.experiment.observe import LaneRows
-from scenarios.experiment.plans import OCC_CACHE, RELEASE_AFTER, last_time
 from scenarios.experiment.shielding import Move
 from scenarios.replay_sumo import SPEED, Results
 from scenarios.replay_tracks import EPS_T
 from strategies.arith import FLOAT, Undefined
 from strategies.cases import Ctx, Infeasible, plan_for
-from strategies.controllers import decide
+from strategies.controllers import fallback
 from strategies.domain import in_domain
-from strategies.plan import LANES, Plan
-from strategies.safety import failing, traffic_conditions
-from strategies.state import MergeState, Neighbourhood, Vehicle, candidates, gaps, neighbourhood
+from strategies.kinematics import Trajectory
+from strategies.plan import LANES, Plan, VehiclePlan
+from strategies.safety import failing
+from strategies.state import Committed, MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
+from strategies.zone import Zone, coordinate, release, seen_from
 
 if TYPE_CHECKING:
     from scenarios.experiment.driver import Preemptive
 
+CONTROL_X = -300.0  # m on the ramp: where R is handed to the controller
+REPLAN_PERIOD = 1.0  # s between two decisions for a ramp vehicle without a plan
 MAIN_ZONE_HI = 300.0  # m: mainline vehicles up to here are in the controller's state
 MAX_PLAN_TIME = 60.0  # s: plans whose last breakpoint / lane change comes later are not adopted
 # The roadside unit's compute budget per decision: the first MAX_CANDIDATES candidates of
-# the §3.2.1 order (``strategies.controllers.plan`` tries all; ``candidate_rank`` shows
-# which ranks the adopted plans had, ``candidate_cap`` how often the budget ended a search).
+# the §3.2.1 order, then the gaps (``controllers.plan`` narrowed by ``budget``).
 MAX_CANDIDATES = 6
+# Plans hold their vehicles until t_merge + HOLD (``zone.release``).  Releasing before
+# plan_hold keeps the controller's guarantees: after t_merge every planned speed is
+# constant, so the gaps checked up to plan_hold hold before it and a pair that is
+# recoverable then (Ref-11) is recoverable earlier (same speeds, a larger gap).  Holding
+# the full 30 s in traffic keeps slowed vehicles slow long enough to block the next plans.
+HOLD = 10.0
 
 
 def why_not(ctl: Preemptive, nb: Neighbourhood) -> str:
-    """Diagnosis for the report only (the decision was ``decide``'s): the case path and the
-    first check the plan for p fails, named by ``strategies`` itself (vehicle ids replaced
-    by their roles)."""
+    """Diagnosis for the report only (the decision was the coordinator's): the case path
+    and the first check the plan for p fails, named by ``strategies`` itself (vehicle ids
+    replaced by their roles)."""
     x = Ctx(FLOAT, ctl.P, "reference")
     try:
         bad = failing(FLOAT, ctl.P, plan_for(x, nb))
@@ -51,7 +62,7 @@ def why_not(ctl: Preemptive, nb: Neighbourhood) -> str:
         return "/".join(x.path) + ": " + str(e)
     except Undefined as e:
         return "/".join(x.path) + ": undefined " + str(e)
-    return "/".join(x.path) + ": " + (roles(bad[0], nb) if bad else "traffic")
+    return "/".join(x.path) + ": " + (roles(bad[0], nb) if bad else "traffic or the shield's gates")
 
 
 def roles(name: str, nb: Neighbourhood) -> str:
@@ -70,12 +81,91 @@ def roles(name: str, nb: Neighbourhood) -> str:
     return f"{head}:{names.get(parts[0], '?')}"
 
 
-def state_of(ctl: Preemptive, res: Results, rows: LaneRows, R: str, x_R: float, v_R: float) -> MergeState:
-    """The whole state handed to the controller."""
+Lanes = tuple[tuple[Vehicle, ...], tuple[Vehicle, ...]]
+
+
+def mainline(ctl: Preemptive, res: Results, rows: LaneRows) -> Lanes:
+    """The mainline handed to the controller: outer and inner up to ``MAIN_ZONE_HI``."""
     def row(li: int, lane: str) -> tuple[Vehicle, ...]:
         return tuple(Vehicle(vid, ctl.vtypes[vid], lane, x, res[vid][SPEED]) for x, vid in rows[li]
                      if x <= MAIN_ZONE_HI)
-    return MergeState(Vehicle(R, ctl.vtypes[R], "ramp", x_R, v_R), row(1, "outer"), row(2, "inner"))
+    return row(1, "outer"), row(2, "inner")
+
+
+def braking_to_rest(ctl: Preemptive, vid: str, lane: str, x: float, v: float) -> VehiclePlan:
+    """What the shield does with a vehicle in its hands: brake at b_f to rest."""
+    b = ctl.decel[ctl.vtypes[vid]]
+    segs = ((0.0, -b), (v / b, 0.0)) if v > 0.0 else ((0.0, 0.0),)
+    return VehiclePlan(vid, ctl.vtypes[vid], lane, Trajectory(x, v, segs))
+
+
+def committed(ctl: Preemptive, res: Results, rows: LaneRows, t: float, due: set[str]
+              ) -> tuple[Committed, ...]:
+    """Every vehicle on a decision already, seen from now (module docstring)."""
+    P, out = ctl.P, []
+    for act in ctl.active:
+        for vp in act.plan.vehicles:
+            if vp.id in act.ids and vp.id in res:
+                out.append(Committed(seen_from(FLOAT, P, vp, t - act.t_dec), act.release_at - t))
+    for li, row in enumerate(rows):
+        for x, vid in row:
+            v = res[vid][SPEED]
+            if vid in ctl.braking:
+                out.append(Committed(braking_to_rest(ctl, vid, LANES[li], x, v)))
+            elif li == 0 and vid not in due and vid not in ctl.owner:
+                R = Vehicle(vid, ctl.vtypes[vid], "ramp", x, v)
+                if vid in ctl.waiting:
+                    out.append(Committed(fallback(FLOAT, P, R).vehicles[0]))
+                else:  # short of the zone: IDM's, at its speed
+                    out.append(Committed(VehiclePlan(vid, R.vtype, "ramp", Trajectory.constant(FLOAT, x, v))))
+    return tuple(out)
+
+
+def round_of(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows,
+             due: list[tuple[float, str]]) -> None:
+    """Decide for every ramp vehicle of ``due`` ((x, id), any order) in one round."""
+    st, P = ctl.stats, ctl.P
+    outer, inner = mainline(ctl, res, rows)
+    ramp = tuple(Vehicle(R, ctl.vtypes[R], "ramp", x, res[R][SPEED]) for x, R in due)
+    cm = committed(ctl, res, rows, t, {R for _, R in due})
+    zone = Zone(ramp, outer, inner, cm, frozenset(ctl.braking))
+    plans = coordinate(zone, "reference", P, FLOAT, HOLD,
+                       lambda pl, state: reject(ctl, pl, state, res, rows) is None, MAX_CANDIDATES)
+    n_before = len(cm)
+    for R, pl in zip(sorted(ramp, key=lambda v: (-v.x, v.id)), plans, strict=True):
+        st.decisions += 1
+        state = MergeState(R, outer, inner)
+        d0 = time.perf_counter()
+        inside = in_domain(state, P)
+        ctl.domain_time += time.perf_counter() - d0
+        st.out_of_domain += not inside
+        if pl.path != ("fallback",):
+            st.adopted += 1
+            st.chained += n_before > 0
+            st.adopted_out_of_domain += not inside
+            st.paths["/".join(pl.path)] += 1
+            ctl.adopt(veh_api, pl, R.id, t, k, t + float(release(FLOAT, P, pl, HOLD)))
+            n_before += 1
+            continue
+        st.fallback += 1
+        st.fail_reasons[diagnose(ctl, state)] += 1
+        if R.id not in ctl.had_fallback:
+            ctl.had_fallback.add(R.id)
+            st.ramp_vehicles_fallback += 1
+        ctl.waiting.add(R.id)
+
+
+def diagnose(ctl: Preemptive, state: MergeState) -> str:
+    """Why R fell back, for the report: the first failing check of the §3.2.1 p."""
+    try:
+        cands = candidates(FLOAT, ctl.P, state)
+    except Undefined:
+        ctl.stats.undefined += 1
+        return "undefined: R at rest upstream of the acceleration lane"
+    if not cands:
+        ctl.stats.no_candidate += 1
+        return "no gap accepted, no mainline vehicle" if not state.outer else "no gap accepted, no candidate"
+    return why_not(ctl, neighbourhood(state, cands[0]))
 
 
 def first_accel(ctl: Preemptive, pl: Plan, vid: str) -> float:
@@ -136,113 +226,21 @@ def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows) -> bool:
     return True
 
 
-def ask(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows,
-        R: str, x_R: float, v_R: float) -> bool:
-    """Decide for R; True if a plan was adopted."""
-    st, P = ctl.stats, ctl.P
-    st.decisions += 1
-    OCC_CACHE.clear()
-    state = state_of(ctl, res, rows, R, x_R, v_R)
-    d0 = time.perf_counter()
-    inside = in_domain(state, P)
-    ctl.domain_time += time.perf_counter() - d0
-    st.out_of_domain += not inside
-    try:
-        # §3.2.1 scores a vehicle by its arrival time at its own speed: a mainline
-        # vehicle at rest cannot be p (it stays in the state as a neighbour).
-        moving = MergeState(state.R, tuple(v for v in state.outer if v.v > 0.0), state.inner)
-        cands = candidates(FLOAT, P, moving)
-    except Undefined:  # R itself at rest upstream of the acceleration lane (Eq 19)
-        cands = None
-    first_reason = None
-    if cands is not None and not cands:
-        st.no_candidate += 1
-        first_reason = "no moving mainline vehicle" if state.outer else "no mainline vehicle"
-    for n_cand, p in enumerate(cands or ()):
-        if n_cand >= MAX_CANDIDATES:
-            st.candidate_cap += 1
-            first_reason = first_reason or "candidate budget"
-            break
-        nb = neighbourhood(state, p)
-        why = adopt_if(ctl, veh_api, decide(FLOAT, P, nb, "reference"), state, t, k, R, res, rows, inside)
-        if why is None:
-            st.candidate_rank[str(n_cand)] += 1
-            return True
-        if first_reason is None:
-            first_reason = why_not(ctl, nb) if why == "infeasible" else why
-    # No candidate p: the gaps of the outer lane (gap.accept), as ``controllers.plan``.
-    for nb in gaps(state):
-        pl = decide(FLOAT, P, nb, "reference")
-        if adopt_if(ctl, veh_api, pl, state, t, k, R, res, rows, inside) is None:
-            return True
-    if cands is None:
-        st.undefined += 1
-        first_reason = "undefined: R at rest upstream of the acceleration lane"
-    st.fallback += 1
-    st.fail_reasons[first_reason or "no gap either"] += 1
-    if R not in ctl.had_fallback:
-        ctl.had_fallback.add(R)
-        st.ramp_vehicles_fallback += 1
-    ctl.waiting.add(R)
-    return False
-
-
-def adopt_if(ctl: Preemptive, veh_api: Any, pl: Plan | None, state: MergeState, t: float, k: int, R: str,
-             res: Results, rows: LaneRows, inside: bool) -> str | None:
-    """Adopt ``pl`` unless the experiment's checks refuse it (``reject``, ``Preemptive.chain``);
-    None if adopted, else why not (counted)."""
+def reject(ctl: Preemptive, pl: Plan, state: MergeState, res: Results, rows: LaneRows) -> str | None:
+    """Why a plan that passed every check of ``reference`` is still not adopted (counted),
+    or None; cheapest first.  Each refusal only narrows the choice (``controllers.plan``)."""
     st = ctl.stats
-    why = reject(ctl, pl, state, t, R, res, rows)
-    if why is not None:
-        return why
-    assert pl is not None
-    release = t + last_time(pl, ctl.P) + RELEASE_AFTER
-    shared = set(pl.ids) & ctl.owner.keys()
-    touched = ctl.chain(pl, t, release, shared)
-    if touched is None:
-        st.rejected_cross += 1
-        return "conflicts with a running plan"
-    st.chained += bool(ctl.active)
-    st.takeovers += len(shared)
-    ctl.adopt(veh_api, pl, R, t, k, shared)
-    for a in touched:
-        ctl.hold(a, release)
-    st.adopted += 1
-    st.adopted_out_of_domain += not inside
-    st.paths["/".join(pl.path)] += 1
-    return None
-
-
-def reject(ctl: Preemptive, pl: Plan | None, state: MergeState, t: float, R: str,
-           res: Results, rows: LaneRows) -> str | None:
-    """Why candidate plan ``pl`` is not adopted (counted), or None; cheapest checks first."""
-    st, P = ctl.stats, ctl.P
-    if pl is None:
-        return "infeasible"
     if not pl.feasible:
         st.undefined += 1
         return "undefined " + pl.note
-    if last_time(pl) > MAX_PLAN_TIME:
+    if release(FLOAT, ctl.P, pl, HOLD) > MAX_PLAN_TIME:  # type: ignore[operator]
         # e.g. a lane change at S_p / v_p of a p crawling in a jam: no roadside unit
         # commits vehicles that far ahead (and the per-step samples would not fit).
         st.rejected_long += 1
         return "plan longer than MAX_PLAN_TIME"
-    vm, xm = float(pl.v_merge), float(pl.merge_x)  # type: ignore[arg-type]
-    if xm + vm * ctl.dt + vm * vm / (2 * ctl.decel[state.R.vtype]) > float(P.L_b):
-        # Abortable merges only: if the shield does not let R merge at x_merge, R must
-        # still be able to stop before the lane end at its Table 1 deceleration (SUMO
-        # would stop it dead at the end, and a ramp vehicle behind could not).
-        st.rejected_late += 1
-        return "merge too late to stop before L_b if blocked"
-    if not ctl.keeps_speed(pl, R):
+    if not ctl.keeps_speed(pl, state.R.id):
         st.rejected_slow += 1
         return "a mainline vehicle would end below v_min"
-    if any(ctl.owner[v].target == v for v in set(pl.ids) & ctl.owner.keys()):
-        st.rejected_locked += 1  # never take over another plan's ramp vehicle
-        return "locked"
-    if not all(c for _, c in traffic_conditions(FLOAT, P, pl, state)):
-        st.rejected_traffic += 1
-        return "traffic: a vehicle outside the plan"
     if not entry_ok(ctl, pl, res, rows):
         st.rejected_entry += 1
         return "shield: would be handed back at once"
@@ -252,4 +250,5 @@ def reject(ctl: Preemptive, pl: Plan | None, state: MergeState, t: float, R: str
     return None
 
 
-__all__ = ["MAIN_ZONE_HI", "MAX_CANDIDATES", "MAX_PLAN_TIME", "ask"]
+__all__ = ["CONTROL_X", "HOLD", "MAIN_ZONE_HI", "MAX_CANDIDATES", "MAX_PLAN_TIME", "REPLAN_PERIOD",
+           "round_of"]

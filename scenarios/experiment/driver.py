@@ -17,11 +17,11 @@ Every step, before SUMO moves (``before_step``), on the last step's observations
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 from scenarios.experiment.bookkeeping import decide_ramp, merged, relax_gaps
 from scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
-from scenarios.experiment.plans import HOLD_MAX, RELEASE_AFTER, Active, compatible, last_time
 from scenarios.experiment.shielding import Move, Shield
 from scenarios.experiment.stats import ControlStats
 from scenarios.experiment.waiting import wait
@@ -32,6 +32,17 @@ from scenarios.replay_tracks import Track, complete_lane_change, tracks
 from strategies.arith import FLOAT
 from strategies.params import Params
 from strategies.plan import LANES, Plan
+
+
+@dataclass
+class Active:
+    """An adopted plan while its vehicles follow it."""
+
+    target: str
+    plan: Plan
+    ids: set[str]  # vehicles it still controls
+    t_dec: float
+    release_at: float  # ``strategies.zone.release`` after t_dec
 
 
 class Preemptive:
@@ -54,6 +65,7 @@ class Preemptive:
         self.waiting: set[str] = set()  # ramp vehicles in no plan: they follow ``fallback``
         self.had_fallback: set[str] = set()
         self.merging: dict[str, str] = {}  # ramp vehicle under a plan -> its case path
+        self.ramp_ids: set[str] = set()  # ramp vehicles not yet merged
         self.relax_new: set[str] = set()
         self.relax: dict[str, tuple[float, float, float]] = {}  # vid -> (t0, tau0, minGap0)
         self.stats = ControlStats()
@@ -96,6 +108,7 @@ class Preemptive:
     def departed(self, veh_api: Any, vid: str) -> None:
         if vid.startswith("r"):
             veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
+            self.ramp_ids.add(vid)
 
     # -- before every step: the shield ----------------------------------------------------
 
@@ -219,15 +232,10 @@ class Preemptive:
             self.relax_new.add(vid)
         veh_api.setLaneChangeMode(vid, LC_MODE_PLAN if on_ramp else LC_MODE_DEFAULT)
 
-    def adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int, shared: set[str]) -> Active:
-        """Put ``p``'s vehicles under it (``shared`` ones are taken over from running plans)."""
-        for v in shared:
-            self.owner[v].ids.discard(v)
-            self.tracks.pop(v, None)
-            del self.owner[v]
-        release = t + last_time(p, self.P) + RELEASE_AFTER
-        new = tracks(p, t, self.v_max, (k, math.ceil(release / self.dt) + 2, self.dt))
-        act = Active(R, p, set(new), t, release, release)
+    def adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int, release_at: float) -> Active:
+        """Put ``p``'s vehicles under it until ``release_at``."""
+        new = tracks(p, t, self.v_max, (k, math.ceil(release_at / self.dt) + 2, self.dt))
+        act = Active(R, p, set(new), t, release_at)
         for vid, tr in new.items():
             tr.k0 = k  # sample index 0 is the decision step
             self.tracks[vid] = tr
@@ -254,50 +262,6 @@ class Preemptive:
                 return False
         return True
 
-    def chain(self, pl: Plan, t: float, release: float, shared: set[str]) -> list[Active] | None:
-        """Can ``pl`` (released at ``release``) run beside the running plans?  Invariant:
-        every two running plans are ``compatible`` up to the earlier of their releases.
-        A running plan A that is compatible with ``pl`` only if it is held (its vehicles
-        keep their final planned speeds) until ``release`` is held, after re-checking A
-        against every other running plan up to the new earlier release.  Returns the
-        plans to hold, or None if ``pl`` conflicts."""
-        P = self.P
-        hold: list[Active] = []
-        for a in self.active:
-            ids = a.ids - shared
-            if compatible(pl, a.plan, t - a.t_dec, min(a.release_at, release) - t, P, ids):
-                continue
-            if a.release_at < release <= a.release0 + HOLD_MAX and \
-                    compatible(pl, a.plan, t - a.t_dec, release - t, P, ids):
-                hold.append(a)
-                continue
-            return None
-        if not hold:
-            return hold
-        new_rel = {id(a): max(a.release_at, release) if a in hold else a.release_at for a in self.active}
-        for i, a in enumerate(self.active):
-            for b in self.active[i + 1:]:
-                if a not in hold and b not in hold:
-                    continue
-                h_old = min(a.release_at, b.release_at)
-                h_new = min(new_rel[id(a)], new_rel[id(b)])
-                if h_new > h_old and not compatible(a.plan, b.plan, t - b.t_dec, h_new - t, P,
-                                                    b.ids - shared, t - a.t_dec, a.ids - shared):
-                    return None
-        return hold
-
-    def hold(self, act: Active, until: float) -> None:
-        """Keep ``act``'s vehicles on their plan (final planned speeds) until ``until``."""
-        if act.release_at >= until:
-            return
-        act.release_at = until
-        self.stats.held += 1
-        k_end = math.ceil(until / self.dt) + 2
-        for vid in act.ids:
-            tr = self.tracks.get(vid)
-            if tr is not None and tr.k0 + len(tr.pv) <= k_end:
-                tr.sample(tr.k0, k_end + 20, self.dt)
-
     # -- after every step -----------------------------------------------------------------
 
     def after_step(self, veh_api: Any, k: int, res: Results) -> None:
@@ -320,7 +284,7 @@ class Preemptive:
         self.rows = rows = lanes(res, self.lane_map)
         for act in [a for a in self.active if t + 1e-9 >= a.release_at or not a.ids]:
             self.end_plan(veh_api, act, res, t, normal=True)
-        merged(self, veh_api, res)
+        merged(self, veh_api, res, rows)
         decide_ramp(self, veh_api, t, k, res, rows)
         wait(self, veh_api, res, rows)
         relax_gaps(self, veh_api, t, k, res, rows)

@@ -23,31 +23,23 @@ class ControlStats:
     out_of_domain: int = 0  # of those, states outside the proofs' domain (``strategies.domain``)
     adopted_out_of_domain: int = 0  # adopted plans decided on such a state
     adopted: int = 0  # plans adopted (each merges one ramp vehicle)
-    chained: int = 0  # of those, adopted while another plan was running (cross-checked)
+    chained: int = 0  # of those, adopted beside another decision (checked along its plan)
     fallback: int = 0  # decisions with no adoptable plan: R follows ``fallback`` (``waiting``)
     no_candidate: int = 0  # no mainline vehicle at all in the control zone
-    undefined: int = 0  # a formula undefined at this state (counted per candidate)
-    rejected_locked: int = 0  # feasible plans skipped: they name the R of a running plan
-    rejected_traffic: int = 0  # plans skipped: they break ``strategies.safety.traffic_conditions``
-    takeovers: int = 0  # mainline vehicles handed from a running plan to a new one (re-checked)
-    held: int = 0  # running plans held longer because a new plan shares a lane with them
-    rejected_cross: int = 0  # feasible plans skipped: they conflict with a running plan
+    undefined: int = 0  # undefined plans refused, and fallbacks of an R at rest upstream
     rejected_entry: int = 0  # feasible plans skipped: the shield would hand them back at once
     rejected_gate: int = 0  # … the shield would refuse a lane change of theirs as predicted
     rejected_slow: int = 0  # feasible plans skipped: a mainline vehicle would end below v_min
     rejected_long: int = 0  # feasible plans skipped: last breakpoint beyond MAX_PLAN_TIME
-    rejected_late: int = 0  # feasible plans skipped: R could not stop before L_b if blocked at x_merge
-    waited_behind: int = 0  # ramp vehicles put in fallback unasked: an unplanned one was ahead (FIFO)
     relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
     handed_back: int = 0  # plans the shield handed back (``shield`` counts per vehicle, so ≥ this)
     shield_brake_steps: int = 0  # vehicle-steps braked at b_f by the shield
     lane_failures: int = 0
-    merged_plan: int = 0  # ramp vehicles that entered the outer lane (every one by a plan)
+    merged_plan: int = 0  # ramp vehicles that entered the outer lane on a plan
+    unplanned_merges: int = 0  # ramp vehicles that left the ramp lane on no plan (SPEC §3 merge.proved: 0)
     ramp_vehicles_fallback: int = 0  # ramp vehicles that had at least one fallback
     max_divergence_m: float = 0.0
-    candidate_cap: int = 0  # decisions that stopped at MAX_CANDIDATES candidates
     shield: Counter[str] = field(default_factory=Counter)  # interventions by reason
-    candidate_rank: Counter[str] = field(default_factory=Counter)  # §3.2.1 rank of the adopted p
     paths: Counter[str] = field(default_factory=Counter)  # case paths of the adopted plans
     merged_paths: Counter[str] = field(default_factory=Counter)  # … of the plans merges were made on
     fail_reasons: Counter[str] = field(default_factory=Counter)  # first failing check, §3.2.1 p
@@ -60,10 +52,9 @@ class ControlStats:
 
     def summary(self) -> dict[str, Any]:
         """The run's ``control`` block: every counter, the counters by key in a fixed order."""
-        counters = ("shield", "candidate_rank", "paths", "merged_paths", "fail_reasons", "failures")
+        counters = ("shield", "paths", "merged_paths", "fail_reasons", "failures")
         out: dict[str, Any] = {k: v for k, v in asdict(self).items() if k not in counters}
         out["shield"] = {r: self.shield[r] for r in SHIELD_REASONS}
-        out["candidate_rank"] = {k: self.candidate_rank[k] for k in sorted(self.candidate_rank, key=int)}
         out["paths"] = dict(sorted(self.paths.items()))
         out["merged_paths"] = dict(sorted(self.merged_paths.items()))
         out["fail_reasons"] = dict(sorted(self.fail_reasons.items(), key=lambda kv: (-kv[1], kv[0])))

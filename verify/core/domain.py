@@ -28,11 +28,13 @@ class Shape:
     pp1: str | None
     q: bool
     qp1: bool
+    match: bool = False  # a gap taken at R's target speed (``strategies.state.gap``)
 
     @property
     def key(self) -> str:
         if self.p is None:
-            return f"R={self.R} gap: lead={self.pm1 or '-'} follow={self.pp1 or '-'}"
+            at = " at v*" if self.match else ""
+            return f"R={self.R} gap{at}: lead={self.pm1 or '-'} follow={self.pp1 or '-'}"
         return (f"R={self.R} p={self.p} p-1={self.pm1 or '-'} p+1={self.pp1 or '-'} "
                 f"q={'CAV' if self.q else '-'} q+1={'CAV' if self.qp1 else '-'}")
 
@@ -42,7 +44,8 @@ def shapes() -> list[Shape]:
 
     Indices are stable (reports, mutants and ``--shapes`` name shapes by index): the
     ramp-adjust shapes with a p−1 come after the 45 of earlier versions, the gaps of
-    ``gap.accept`` (``reference`` only: ``for_controller``) last.
+    ``gap.accept`` (``reference`` only: ``for_controller``) last, those taken at R's
+    target speed (``match``) after them.
     """
     out = []
     opt = (None, "CAV", "CAT")
@@ -64,6 +67,10 @@ def shapes() -> list[Shape]:
         for lead in opt:
             for follow in opt:
                 out.append(Shape(R, None, lead, follow, False, False))
+    for R in ("CAV", "CAT"):
+        for lead in opt:
+            for follow in opt:
+                out.append(Shape(R, None, lead, follow, False, False, True))
     return out
 
 
@@ -82,7 +89,7 @@ def neighbourhood(shape: Shape, x: Callable[[str], Num], v: Callable[[str], Num]
     return Neighbourhood(veh("R", shape.R, "ramp"), veh("p", shape.p, "outer"),  # type: ignore[arg-type]
                          veh("pm1", shape.pm1, "outer"), veh("pp1", shape.pp1, "outer"),
                          veh("q", "CAV" if shape.q else None, "inner"),
-                         veh("qp1", "CAV" if shape.qp1 else None, "inner"))
+                         veh("qp1", "CAV" if shape.qp1 else None, "inner"), shape.match)
 
 
 def symbolic_state(shape: Shape, dom: Domain, P: Params = DEFAULT) -> tuple[Neighbourhood, list[z3.BoolRef]]:
