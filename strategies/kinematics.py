@@ -22,6 +22,11 @@ from fractions import Fraction
 
 from .arith import Arith, Bool, Num
 
+#: The most constant-acceleration segments of any trajectory the controllers make or
+#: predict (``fallback``: speed up, cruise, brake, rest); the pair lemma is proved for
+#: every count up to it (``verify.core.pair``), and the plan check refuses longer ones.
+MAX_SEGMENTS = 4
+
 
 @dataclass(frozen=True)
 class Piece:

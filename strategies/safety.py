@@ -9,7 +9,7 @@ it everywhere, so the unclamped ``pieces`` used for the gaps are the physical mo
 from __future__ import annotations
 
 from .arith import Arith, Bool, Num
-from .kinematics import Trajectory, common, gaps_hold
+from .kinematics import MAX_SEGMENTS, Trajectory, common, gaps_hold
 from .params import Params
 from .plan import LANES, Plan, VehiclePlan
 from .shield import rooms_hold
@@ -200,6 +200,9 @@ def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> l
             others += [(c.plan, c.until, True) for c in state.committed
                        if c.plan.id not in planned and lane_occupancy(ar, P, c.plan, lane) is not None]
             for up, until, cm in others:
+                if len(up.traj.segments) > MAX_SEGMENTS:  # beyond what the pair lemma covers
+                    out.append((f"traffic:{lane}:{vp.id}~{up.id}", False))
+                    continue
                 ahead = [ar.and_(*[c for _, c in traffic_pair(ar, P, plan, lv, fv, lane, H, vp, until, cm)])
                          for lv, fv in ((up, vp), (vp, up))]
                 out.append((f"traffic:{lane}:{vp.id}~{up.id}", ar.or_(*ahead)))

@@ -35,7 +35,8 @@ def test_a_lone_ramp_vehicle_merges() -> None:
 
 
 def test_every_ramp_vehicle_gets_a_decision_front_to_back() -> None:
-    ramp = (_v("r2", "ramp", -150.0, 16.0), _v("r1", "ramp", -60.0, 16.0, "CAT"), _v("r3", "ramp", -260.0, 15.0))
+    ramp = (_v("r2", "ramp", -150.0, 16.0), _v("r1", "ramp", -60.0, 16.0, "CAT"),
+            _v("r3", "ramp", -260.0, 15.0))
     out = coordinate(Zone(ramp, (_v("m", "outer", -80.0, 25.0),), ()), "reference", DEFAULT, EX)
     assert len(out) == 3
     assert [p.vehicle(r).id for p, r in zip(out, ("r1", "r2", "r3"), strict=True)] == ["r1", "r2", "r3"]
@@ -57,8 +58,8 @@ def test_seen_from_is_the_same_motion() -> None:
 def test_a_committed_vehicle_is_checked_along_its_plan_and_is_never_p() -> None:
     # A vehicle braking to rest in the outer lane right where R would merge: against it at
     # constant speed the gap ahead would be wide open; along its plan it is not.
-    stop = VehiclePlan("b", "CAV", "outer", Trajectory(Fraction(-60), Fraction(20),
-                                                       ((Fraction(0), Fraction(-4)), (Fraction(5), Fraction(0)))))
+    brake = ((Fraction(0), Fraction(-4)), (Fraction(5), Fraction(0)))
+    stop = VehiclePlan("b", "CAV", "outer", Trajectory(Fraction(-60), Fraction(20), brake))
     R = _v("R", "ramp", -40.0, 16.0)
     free = plan(MergeState(R, (_v("b", "outer", -60.0, 20.0),), ()), "reference", DEFAULT, EX)
     held = plan(MergeState(R, (_v("b", "outer", -60.0, 20.0),), (), committed=(Committed(stop),)),
@@ -136,8 +137,8 @@ def test_the_float_and_exact_coordinators_agree() -> None:
     for _ in range(10):
         ramp = tuple(_v(f"r{i}", "ramp", -280.0 + 90 * i + rng.uniform(0, 30), 16.0) for i in range(2))
         outer = tuple(_v(f"o{i}", "outer", -400.0 + 110 * i + rng.uniform(0, 20), 25.0) for i in range(4))
-        fl = coordinate(Zone(tuple(Vehicle(v.id, v.vtype, v.lane, float(v.x), float(v.v)) for v in ramp),
-                             tuple(Vehicle(v.id, v.vtype, v.lane, float(v.x), float(v.v)) for v in outer), ()),
-                        "reference", DEFAULT, FLOAT)
+        def fl_(vs: tuple[Vehicle, ...]) -> tuple[Vehicle, ...]:
+            return tuple(Vehicle(v.id, v.vtype, v.lane, float(v.x), float(v.v)) for v in vs)
+        fl = coordinate(Zone(fl_(ramp), fl_(outer), ()), "reference", DEFAULT, FLOAT)
         ex = coordinate(Zone(ramp, outer, ()), "reference", DEFAULT, EX)
         assert [p.path for p in fl] == [p.path for p in ex]

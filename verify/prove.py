@@ -176,7 +176,8 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
           timeout_ms: int = 10_000, progress: Callable[[int, int], None] | None = None,
           shape_list: list[Shape] | None = None) -> tuple[dict, list[ShapeResult]]:
     dom = dom or Domain()
-    only = frozenset([obligation]) if obligation else None
+    # merge.proved rests on every obligation of the merging paths: they are all checked.
+    only = frozenset([obligation]) if obligation and obligation != "merge.proved" else None
     todo = for_controller(controller, shape_list)
     if obligation == "shield":
         todo = []  # not about any path: the shield's own proof only
@@ -200,6 +201,13 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
     if controller == "reference" and obligation is None:
         # What carries the shape proofs to whole states (README, "Whole states").
         report["lemmas"] = pair.prove_all(P)
+    if obligation in (None, "merge.proved") and not case and shape_list is None:
+        entry = merge_proved(report)
+        if obligation:
+            report["obligations"] = []
+            report["summary"] = {k: 0 for k in RANK} | {"seconds": report["summary"]["seconds"]}
+        report["obligations"].append(entry)
+        report["summary"][entry["status"]] += 1
     if controller == "reference" and obligation in (None, "shield") and not case:
         # The braking model's runtime shield: one entry per (part, type pair), no path.
         sh = [{**e, "path": [], "instances": 1, "counterexample": None}
@@ -208,6 +216,25 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
         for k in RANK:
             report["summary"][k] += sum(1 for e in sh if e["status"] == k)
     return report, results
+
+
+def merge_proved(report: dict) -> dict:
+    """SPEC §3 ``merge.proved``: every path on which R merges has all its obligations
+    proved, in both traffic models, with coverage and (reference) the pair lemmas that
+    carry them to whole states.  The replay and the experiment merge only on plans of
+    those paths (R's lane-change mode is 0 otherwise); they count any other merge at run
+    time (``unplanned_merges``, the replay's ``decisions``)."""
+    merging = sorted({tuple(e["path"]) for e in report["obligations"]
+                      if e["id"] == "gap.merge" and e["path"] and e["path"] != ["fallback"]})
+    rest = [e for e in report["obligations"] if tuple(e["path"]) in merging or e["id"] == "coverage"]
+    rest += report.get("lemmas", [])
+    worst = max((e["status"] for e in rest), key=lambda k: RANK[k], default="unknown")
+    bad = [f"{e.get('id', 'lemma')} on {' > '.join(e.get('path', [])) or '-'}"
+           for e in rest if e["status"] != "proved"]
+    note = (f"{len(merging)} merging paths, every obligation proved: " + ", ".join(" > ".join(p) for p in merging)
+            if not bad else "not proved: " + "; ".join(bad[:5]))
+    return {"id": "merge.proved", "path": [], "status": worst if merging else "unknown", "seconds": 0.0,
+            "instances": len(merging), "counterexample": None, "note": note}
 
 
 def applicable(path: tuple[str, ...], only: str | None) -> list[tuple[str, str]]:

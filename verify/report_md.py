@@ -10,7 +10,7 @@ MARK = {"proved": "proved", "counterexample": "**CE**", "unknown": "unknown"}
 def _matrix(proof: dict) -> list[str]:
     """Status per path and obligation; each gap.* obligation has a column per traffic
     model (SPEC §7): the gap in ``constant``, the follower's Room_ρ in ``braking``."""
-    obs = [o for o in OBLIGATIONS if o not in ("coverage", "vacuity", "shield")]
+    obs = [o for o in OBLIGATIONS if o not in ("coverage", "vacuity", "shield", "merge.proved")]
     cols = [(o, t) for o in obs for t in (TRAFFIC if o.startswith("gap.") else TRAFFIC[:1])]
     rows: dict[tuple[str, ...], dict[tuple[str, str], str]] = {}
     for e in proof["obligations"]:

@@ -38,7 +38,7 @@ from strategies.shield import room_ok
 from strategies.state import Neighbourhood
 
 OBLIGATIONS = ("gap.merge", "gap.lane_change", "gap.continuous", "actuation", "speed", "lane.end",
-               "defined", "coverage", "vacuity", "shield")
+               "defined", "coverage", "vacuity", "shield", "merge.proved")
 #: SPEC §7 traffic models; every status names its model.
 TRAFFIC = ("constant", "braking")
 

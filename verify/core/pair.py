@@ -43,7 +43,7 @@ from fractions import Fraction
 
 import z3
 
-from strategies.kinematics import Piece, Trajectory, gap_ge, windows
+from strategies.kinematics import MAX_SEGMENTS, Piece, Trajectory, gap_ge, windows
 from strategies.params import DEFAULT, Params
 from strategies.safety import check_spacing
 from strategies.shield import room_coeffs, room_distance, room_ge, room_ok
@@ -52,7 +52,8 @@ from .obligations import position_at, speed_at
 from .shield import Claim, Lemma, discharge, quad_fact
 from .symbolic import SymArith
 
-SEGMENTS = (1, 2, 3)  # constant; accel_for and fallback; ramp_profile (strategies.cases.Ctx)
+# constant; accel_for, braking to rest; ramp_profile; fallback (speed up, cruise, brake, rest)
+SEGMENTS = tuple(range(1, MAX_SEGMENTS + 1))
 RLIMIT = 20_000_000
 
 
