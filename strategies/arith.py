@@ -23,7 +23,7 @@ Rules for code written against an ``Arith``:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from fractions import Fraction
 from math import isqrt
@@ -59,6 +59,8 @@ class Arith(Protocol):
     def or_(self, *bs: Bool) -> Bool: ...
     def not_(self, b: Bool) -> Bool: ...
     def ite(self, b: Bool, x: Num, y: Num) -> Num: ...
+    def all_of(self, bs: Iterable[Bool]) -> Bool: ...
+    def any_of(self, bs: Iterable[Bool]) -> Bool: ...
     def decide(self, b: Bool, label: str) -> bool: ...
     def cached(self, key: tuple, build: Callable[[], T]) -> T: ...
 
@@ -76,6 +78,15 @@ class _Concrete:
         return all(bs)
 
     def or_(self, *bs: bool) -> bool:
+        return any(bs)
+
+    def all_of(self, bs: Iterable[bool]) -> bool:
+        """``and_`` of a lazy sequence: a concrete arithmetic stops at the first False
+        (the same verdict, without building the conditions after it)."""
+        return all(bs)
+
+    def any_of(self, bs: Iterable[bool]) -> bool:
+        """``or_`` of a lazy sequence: stops at the first True."""
         return any(bs)
 
     def not_(self, b: bool) -> bool:

@@ -13,7 +13,7 @@ from fractions import Fraction as F
 from .arith import Arith, Bool, ExactArith, Num, Undecided
 from .params import DEFAULT, Params
 from .safety import recoverable
-from .state import MergeState, Neighbourhood, Vehicle, candidates, gaps, neighbourhood
+from .state import MergeState, Neighbourhood, Vehicle, gaps, neighbourhood
 
 
 @dataclass(frozen=True)
@@ -72,20 +72,32 @@ def apart(ar: Arith, P: Params, lead: Vehicle, follow: Vehicle) -> list[Bool]:
 
 
 def conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -> list[Bool]:
-    """The domain as conditions on one cooperative vehicle's neighbourhood."""
+    """The domain as conditions on one cooperative vehicle's neighbourhood: R's own
+    (``ramp_conditions``) and the mainline vehicles' (``main_conditions``)."""
+    return ramp_conditions(ar, nb.R, dom, P) + main_conditions(ar, nb, dom, P)
 
-    def rng(e: Num, lo: F, hi: F) -> list[Bool]:
-        return [ar.ge(e, ar.num(lo)), ar.le(e, ar.num(hi))]
 
-    R, p, pm1, pp1, q, qp1 = nb.R, nb.p, nb.pm1, nb.pp1, nb.q, nb.qp1
-    cs = rng(R.x, *dom.R_x) + rng(R.v, *dom.R_v)
+def rng(ar: Arith, e: Num, lo: F, hi: F) -> list[Bool]:
+    return [ar.ge(e, ar.num(lo)), ar.le(e, ar.num(hi))]
+
+
+def ramp_conditions(ar: Arith, R: Vehicle, dom: Domain, P: Params = DEFAULT) -> list[Bool]:
+    """What the domain asks of R alone."""
+    cs = rng(ar, R.x, *dom.R_x) + rng(ar, R.v, *dom.R_v)
     cs.append(ar.ge(R.x - ar.num(P.types[R.vtype].length), ar.num(P.ramp_start)))  # R's body on the ramp
     # R can still stop before the end of the acceleration lane at its decel (issue 9 §4).
     b2 = 2 * P.types[R.vtype].decel
     cs.append(ar.le(R.x * ar.num(b2) + R.v * R.v, ar.num(b2 * P.L_b)))
+    return cs
+
+
+def main_conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -> list[Bool]:
+    """What the domain asks of a neighbourhood's mainline vehicles (none involves R)."""
+    p, pm1, pp1, q, qp1 = nb.p, nb.pm1, nb.pp1, nb.q, nb.qp1
+    cs: list[Bool] = []
     for v in (p, pm1, pp1, q, qp1):  # p None: a gap of gap.accept, pm1 ahead of pp1
         if v is not None:
-            cs += rng(v.x, *dom.main_x) + rng(v.v, *dom.main_v)
+            cs += rng(ar, v.x, *dom.main_x) + rng(ar, v.v, *dom.main_v)
             # its body on the mainline, as a scenario file must place it (SPEC §4)
             cs.append(ar.ge(v.x - ar.num(P.types[v.vtype].length), ar.num(P.main_start)))
     if p is None:
@@ -123,19 +135,41 @@ def state_conditions(ar: Arith, state: MergeState, P: Params = DEFAULT) -> list[
 def in_domain(state: MergeState, P: Params = DEFAULT, dom: Domain | None = None) -> bool:
     """Is this whole state one the proofs are about?  Exactly, on the rationals of its
     floats: the whole-state conditions, and every neighbourhood ``plan`` may try (the
-    §3.2.1 candidates') inside the proofs' domain."""
+    §3.2.1 candidates' and the gaps') inside the proofs' domain.  None of the mainline's
+    conditions involves R, so this is ``ramp_in_domain`` and ``mainline_in_domain``
+    (a caller deciding several ramp vehicles on one mainline asks the latter once)."""
+    return ramp_in_domain(state.R, P, dom) and mainline_in_domain(state, P, dom)
+
+
+def exact(ar: ExactArith, v: Vehicle) -> Vehicle:
+    """``v`` at the rationals of its numbers."""
+    return Vehicle(v.id, v.vtype, v.lane, ar.num(F(v.x)), ar.num(F(v.v)))
+
+
+def ramp_in_domain(R: Vehicle, P: Params = DEFAULT, dom: Domain | None = None) -> bool:
+    """R's part of ``in_domain``: its ranges, its speed in [0, v_max]."""
+    ar = ExactArith()
+    Rx = exact(ar, R)
+    try:
+        return all(ramp_conditions(ar, Rx, dom or Domain(), P)) and \
+            ar.le(ar.num(0), Rx.v) and ar.le(Rx.v, ar.num(P.v_max))
+    except (Undecided, ArithmeticError):
+        return False
+
+
+def mainline_in_domain(state: MergeState, P: Params = DEFAULT, dom: Domain | None = None) -> bool:
+    """The mainline's part of ``in_domain`` (``state.R`` is not read)."""
     dom = dom or Domain()
     ar = ExactArith()
-
-    def exact(v: Vehicle) -> Vehicle:
-        return Vehicle(v.id, v.vtype, v.lane, ar.num(F(v.x)), ar.num(F(v.v)))
-
-    st = MergeState(exact(state.R), tuple(map(exact, state.outer)), tuple(map(exact, state.inner)),
-                    state.fixed)
+    outer, inner = tuple(exact(ar, v) for v in state.outer), tuple(exact(ar, v) for v in state.inner)
+    st = MergeState(Vehicle("", "CAV", "ramp", ar.num(0), ar.num(0)), outer, inner, state.fixed)
     try:
         if not all(state_conditions(ar, st, P)):
             return False
-        tried = [neighbourhood(st, p) for p in candidates(ar, P, st) if p.id not in st.fixed] + gaps(st)
-        return all(all(conditions(ar, nb, dom, P)) for nb in tried)
+        # Every outer vehicle is a candidate (``candidates`` only orders them), and a gap's
+        # two tries (``match``) have the same vehicles: each neighbourhood once.
+        tried = [neighbourhood(st, p) for p in st.outer if p.id not in st.fixed]
+        tried += [nb for nb in gaps(st) if not nb.match]
+        return all(all(main_conditions(ar, nb, dom, P)) for nb in tried)
     except (Undecided, ArithmeticError):
         return False

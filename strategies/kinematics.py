@@ -17,6 +17,7 @@ Two views of one trajectory:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -26,6 +27,7 @@ from .arith import Arith, Bool, Num
 #: predict (``fallback``: speed up, cruise, brake, rest); the pair lemma is proved for
 #: every count up to it (``verify.core.pair``), and the plan check refuses longer ones.
 MAX_SEGMENTS = 4
+HALF = Fraction(1, 2)
 
 
 @dataclass(frozen=True)
@@ -40,7 +42,7 @@ class Piece:
 
     def position(self, ar: Arith, t: Num) -> Num:
         tau = t - self.t0
-        return self.x + self.v * tau + self.a * tau * tau * ar.num(Fraction(1, 2))
+        return self.x + self.v * tau + self.a * tau * tau * ar.num(HALF)
 
     def speed(self, ar: Arith, t: Num) -> Num:
         return self.v + self.a * (t - self.t0)
@@ -63,7 +65,7 @@ class Trajectory:
     def build_pieces(self, ar: Arith) -> list[Piece]:
         out: list[Piece] = []
         x, v = self.x0, self.v0
-        half = ar.num(Fraction(1, 2))
+        half = ar.num(HALF)
         for i, (t0, a) in enumerate(self.segments):
             t1 = self.segments[i + 1][0] if i + 1 < len(self.segments) else None
             out.append(Piece(t0, t1, x, v, a))
@@ -144,7 +146,7 @@ def gap_ge(ar: Arith, lead: Piece, follow: Piece, length: Num, lo: Num, hi: Num 
     zero = ar.num(0)
     g0 = lead.position(ar, lo) - length - follow.position(ar, lo)
     g1 = lead.speed(ar, lo) - follow.speed(ar, lo)
-    g2 = (lead.a - follow.a) * ar.num(Fraction(1, 2))
+    g2 = (lead.a - follow.a) * ar.num(HALF)
     vertex_low = ar.and_(ar.lt(zero, g2), ar.lt(g1, zero), ar.lt(4 * g2 * (g0 - s), g1 * g1))
     if hi is None:
         tail = ar.or_(ar.lt(zero, g2), ar.and_(ar.le(g2, zero), ar.le(zero, g2), ar.le(zero, g1)))
@@ -183,8 +185,15 @@ def gaps_hold(
 ) -> Bool:
     """Branch-free: the gap from ``follow`` to ``lead`` stays ≥ s on [lo, hi] (unclamped);
     sound by the pair lemma (``verify.core.pair``)."""
-    return ar.and_(*[ar.or_(empty, gap_ge(ar, pl, pf, length, c0, c1, s))
-                     for pl, pf, c0, c1, empty in windows(ar, lead, follow, lo, hi)])
+    return ar.all_of(unless(ar, empty, lambda pl=pl, pf=pf, c0=c0, c1=c1:
+                            gap_ge(ar, pl, pf, length, c0, c1, s))
+                     for pl, pf, c0, c1, empty in windows(ar, lead, follow, lo, hi))
+
+
+def unless(ar: Arith, empty: Bool, check: Callable[[], Bool]) -> Bool:
+    """empty ∨ check(), lazily: a concrete arithmetic does not build ``check`` for an
+    empty window (over z3 terms the same disjunction)."""
+    return ar.any_of(c() for c in (lambda: empty, check))
 
 
 def min_gap(

@@ -8,6 +8,8 @@ it everywhere, so the unclamped ``pieces`` used for the gaps are the physical mo
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 from .arith import Arith, Bool, Num
 from .kinematics import MAX_SEGMENTS, Trajectory, common, gaps_hold
 from .params import Params
@@ -153,7 +155,7 @@ def outside(ar: Arith, u: Vehicle, lane: str) -> VehiclePlan:
 
 def traffic_pair(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
                  H: Num | None, vp: VehiclePlan, until: Num | None = None,
-                 committed: bool = False) -> list[tuple[str, Bool]]:
+                 committed: bool = False) -> Iterator[tuple[str, Bool]]:
     """``fv`` behind ``lv`` in ``lane``, one of them the planned ``vp`` and the other outside
     the plan: until the hand-over H only (traffic outside the plan is IDM's afterwards),
     the gap (constant model) and the follower's Room_ρ (braking model; an unplanned
@@ -161,12 +163,13 @@ def traffic_pair(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehicleP
     (the domain's initial condition) if ``vp`` is still in the lane then.
     ``committed``: the other one follows its own plan (``state.Committed``) until
     ``until``; the pair is checked along it until the earlier of H and ``until``, and
-    is recoverable then if both still share the lane."""
+    is recoverable then if both still share the lane.  Lazily, cheapest first: a concrete
+    caller that stops at the first failure builds nothing after it."""
     if until is not None:
         H = until if H is None else ar.min(H, until)
     pair = f"{lane}:{fv.id}->{lv.id}"
-    out = [(f"gap:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H, committed=committed)),
-           (f"room:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H, room=True, committed=committed))]
+    yield f"gap:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H, committed=committed)
+    yield f"room:{pair}", pair_holds(ar, P, plan, lv, fv, lane, H, room=True, committed=committed)
     if H is not None and stays(vp, lane):
         ok = handover(ar, P, lv, fv, H)
         if committed:
@@ -174,20 +177,21 @@ def traffic_pair(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehicleP
             o = lane_occupancy(ar, P, other, lane)
             there = ar.le(o[0], H) if o[1] is None else ar.and_(ar.le(o[0], H), ar.lt(H, o[1]))
             ok = ar.or_(ar.not_(there), ok)
-        out.append((f"handover:{pair}", ok))
-    return out
+        yield f"handover:{pair}", ok
 
 
-def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> list[tuple[str, Bool]]:
+def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> Iterator[tuple[str, Bool]]:
     """The plan against the whole state: every planned vehicle against every vehicle the
     plan leaves out that shares a lane with it (``traffic_pair``), ahead or behind —
     whichever is ahead at the start of their common interval, the gap check includes
     that instant, so one of the two orders must hold throughout.  A vehicle on another
     decision (``state.committed``) is taken along its own trajectory and lanes, until
     its plan releases it: the same pair check, so composition rests on the same lemma.
-    A plan that includes a vehicle no plan may include (``state.untouchable``) fails."""
+    A plan that includes a vehicle no plan may include (``state.untouchable``) fails.
+    Lazily, as ``traffic_pair``."""
     planned = set(plan.ids)
-    out: list[tuple[str, Bool]] = [(f"fixed:{v}", False) for v in sorted(planned & state.untouchable)]
+    for v in sorted(planned & state.untouchable):
+        yield f"fixed:{v}", False
     H = horizon(ar, P, plan)
     known = {c.plan.id: c for c in state.committed}
     lanes = {"outer": state.outer, "inner": state.inner}
@@ -200,13 +204,13 @@ def traffic_conditions(ar: Arith, P: Params, plan: Plan, state: MergeState) -> l
             others += [(c.plan, c.until, True) for c in state.committed
                        if c.plan.id not in planned and lane_occupancy(ar, P, c.plan, lane) is not None]
             for up, until, cm in others:
+                name = f"traffic:{lane}:{vp.id}~{up.id}"
                 if len(up.traj.segments) > MAX_SEGMENTS:  # beyond what the pair lemma covers
-                    out.append((f"traffic:{lane}:{vp.id}~{up.id}", False))
+                    yield name, False
                     continue
-                ahead = [ar.and_(*[c for _, c in traffic_pair(ar, P, plan, lv, fv, lane, H, vp, until, cm)])
-                         for lv, fv in ((up, vp), (vp, up))]
-                out.append((f"traffic:{lane}:{vp.id}~{up.id}", ar.or_(*ahead)))
-    return out
+                yield name, ar.any_of(ar.all_of(c for _, c in traffic_pair(ar, P, plan, lv, fv, lane, H, vp,
+                                                                            until, cm))
+                                      for lv, fv in ((up, vp), (vp, up)))
 
 
 def plan_ok(ar: Arith, P: Params, plan: Plan) -> Bool:

@@ -84,7 +84,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from .arith import Arith, Bool, ExactArith, Num
-from .kinematics import Piece, Trajectory, windows
+from .kinematics import Piece, Trajectory, unless, windows
 from .params import Params
 
 HALF = Fraction(1, 2)
@@ -276,8 +276,9 @@ def rooms_hold(ar: Arith, P: Params, lead: Trajectory, follow: Trajectory, L_l: 
     """Branch-free: ``room_ge`` on every piece pair's window of [lo, hi] — the windows of
     ``kinematics.windows``, so the pair lemma's ``pair.cover`` covers this check too: the
     plan-time check for a follower (``strategies.safety``)."""
-    return ar.and_(*[ar.or_(empty, room_ge(ar, P, pl, pf, L_l, c0, c1, f_type, l_type, a, s, rule))
-                     for pl, pf, c0, c1, empty in windows(ar, lead, follow, lo, hi)])
+    return ar.all_of(unless(ar, empty, lambda pl=pl, pf=pf, c0=c0, c1=c1:
+                            room_ge(ar, P, pl, pf, L_l, c0, c1, f_type, l_type, a, s, rule))
+                     for pl, pf, c0, c1, empty in windows(ar, lead, follow, lo, hi))
 
 
 def room_spacing(ar: Arith, P: Params, f_type: str, l_type: str, v: Num) -> Num:

@@ -165,3 +165,39 @@ def test_outside_the_domain() -> None:
     assert not in_domain(state(("CAT", -394, 10), TRAFFIC[0]))
     assert not in_domain(state(("CAV", -100, float(P.v_max) + 0.01), TRAFFIC[0]))
     assert not in_domain(state(("CAV", 190, 20), TRAFFIC[0]))
+
+
+def test_in_domain_is_every_neighbourhood_plan_may_try_inside_the_domain() -> None:
+    """``in_domain`` (asked in two parts by the experiment) against its definition: the
+    whole-state conditions and the domain of every neighbourhood of every candidate and
+    every gap try, R included in each (``strategies.domain.conditions``, as the proofs)."""
+    import random
+
+    from strategies.domain import conditions, mainline_in_domain, ramp_in_domain, state_conditions
+    from strategies.state import gaps, neighbourhood
+    rng = random.Random(11)
+    seen = set()
+    ex = ExactArith()
+    for _ in range(300):
+        def veh(vid: str, vtype: str, lane: str, x: float, v: float) -> Vehicle:
+            return Vehicle(vid, vtype, lane, ex.num(F(x)), ex.num(F(v)))
+        R = Vehicle("R", rng.choice(("CAV", "CAT")), "ramp", rng.uniform(-400, 210), rng.uniform(-1, 30))
+        outer = tuple(Vehicle(f"o{i}", rng.choice(("CAV", "CAT")), "outer", rng.uniform(-400, 300),
+                              rng.uniform(-1, 30)) for i in range(rng.randint(0, 4)))
+        inner = tuple(Vehicle(f"i{i}", "CAV", "inner", rng.uniform(-400, 300), rng.uniform(0, 28))
+                      for i in range(rng.randint(0, 2)))
+        st = MergeState(R, outer, inner)
+        xs = MergeState(*(veh(v.id, v.vtype, v.lane, v.x, v.v) for v in (R,)),
+                        tuple(veh(v.id, v.vtype, v.lane, v.x, v.v) for v in outer),
+                        tuple(veh(v.id, v.vtype, v.lane, v.x, v.v) for v in inner))
+        nbs = [neighbourhood(xs, p) for p in xs.outer] + gaps(xs)
+        try:
+            want = all(state_conditions(ex, xs, P)) and \
+                all(all(conditions(ex, nb, Domain(), P)) for nb in nbs)
+        except ArithmeticError:
+            want = False
+        got = in_domain(st, P)
+        assert got == want
+        assert got == (ramp_in_domain(R, P) and mainline_in_domain(st, P))
+        seen.add((got, ramp_in_domain(R, P)))
+    assert len(seen) >= 3  # inside; R outside; R inside but the mainline outside

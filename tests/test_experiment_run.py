@@ -44,6 +44,7 @@ def test_shield_counts_are_consistent(runs: tuple[dict[str, Any], dict[str, Any]
     assert c["max_divergence_m"] < 0.05  # SUMO executed the plans it was not told to leave
     n_ramp = c["merged_plan"]
     assert sum(c["merged_paths"].values()) == n_ramp  # every merge on an adopted plan (merge.proved)
+    assert c["unplanned_merges"] == 0
     assert n_ramp >= a["ramp_n"]  # every measured ramp vehicle merged by a counted mechanism
 
 

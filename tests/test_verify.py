@@ -26,7 +26,7 @@ from verify.core.domain import Domain, Shape, shapes
 from verify.core.obligations import checks
 from verify.core.recheck import neighbourhood as exact_neighbourhood
 from verify.core.symbolic import SymArith, explore
-from verify.prove import CASE_IDS, prove
+from verify.prove import CASE_IDS, merge_proved, prove
 
 SHAPES = [shapes()[0], shapes()[1]]  # paper: R a CAV, p a CAV, without / with p+1
 
@@ -354,3 +354,26 @@ def test_every_controller_mutant_is_killed() -> None:
         if not out.killed:
             survivors.append(m.name)
     assert survivors == []
+
+
+def _entry(ob: str, path: list[str], status: str = "proved") -> dict:
+    return {"id": ob, "path": path, "status": status}
+
+
+def test_merge_proved_needs_every_obligation_of_every_merging_path() -> None:
+    ok = {"obligations": [_entry("gap.merge", ["gap.accept"]), _entry("speed", ["gap.accept"]),
+                          _entry("gap.merge", ["lc.direct", "gap.ok"]), _entry("speed", ["fallback"]),
+                          _entry("coverage", [])],
+          "lemmas": [_entry("pair.cover", [])]}
+    e = merge_proved(ok)
+    assert e["id"] == "merge.proved" and e["status"] == "proved" and e["instances"] == 2
+    bad = {**ok, "obligations": [*ok["obligations"], _entry("gap.continuous", ["gap.accept"], "unknown")]}
+    assert merge_proved(bad)["status"] == "unknown"
+    late = _entry("lane.end", ["lc.direct", "gap.ok"], "counterexample")
+    ce = {**ok, "obligations": [*ok["obligations"], late]}
+    assert merge_proved(ce)["status"] == "counterexample"
+    assert merge_proved({**ok, "lemmas": [_entry("pair.cover", [], "unknown")]})["status"] == "unknown"
+    # the fallback path does not merge: its findings do not count; no merging path at all is no proof
+    fb = {**ok, "obligations": [*ok["obligations"], _entry("lane.end", ["fallback"], "counterexample")]}
+    assert merge_proved(fb)["status"] == "proved"
+    assert merge_proved({"obligations": [_entry("speed", ["fallback"])]})["status"] == "unknown"

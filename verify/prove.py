@@ -231,8 +231,9 @@ def merge_proved(report: dict) -> dict:
     worst = max((e["status"] for e in rest), key=lambda k: RANK[k], default="unknown")
     bad = [f"{e.get('id', 'lemma')} on {' > '.join(e.get('path', [])) or '-'}"
            for e in rest if e["status"] != "proved"]
-    note = (f"{len(merging)} merging paths, every obligation proved: " + ", ".join(" > ".join(p) for p in merging)
-            if not bad else "not proved: " + "; ".join(bad[:5]))
+    names = ", ".join(" > ".join(p) for p in merging)
+    note = f"{len(merging)} merging paths, every obligation proved: {names}" if not bad else \
+        "not proved: " + "; ".join(bad[:5])
     return {"id": "merge.proved", "path": [], "status": worst if merging else "unknown", "seconds": 0.0,
             "instances": len(merging), "counterexample": None, "note": note}
 

@@ -24,6 +24,8 @@ def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, r
     for x_R, R in rows[0]:
         if x_R < CONTROL_X or R in ctl.owner or R in ctl.braking:
             continue
+        if x_R < 0.0 and res[R][SPEED] <= 0.0:
+            continue  # at rest short of the lane no case plans R (Ref-15): it stays on fallback
         if t + 1e-9 >= ctl.next_ask.get(R, -math.inf):
             ctl.next_ask[R] = t + REPLAN_PERIOD
             due.append((x_R, R))

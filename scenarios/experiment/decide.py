@@ -26,7 +26,7 @@ from scenarios.replay_tracks import EPS_T
 from strategies.arith import FLOAT, Undefined
 from strategies.cases import Ctx, Infeasible, plan_for
 from strategies.controllers import fallback
-from strategies.domain import in_domain
+from strategies.domain import mainline_in_domain, ramp_in_domain
 from strategies.kinematics import Trajectory
 from strategies.plan import LANES, Plan, VehiclePlan
 from strategies.safety import failing
@@ -132,11 +132,14 @@ def round_of(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows
     plans = coordinate(zone, "reference", P, FLOAT, HOLD,
                        lambda pl, state: reject(ctl, pl, state, res, rows) is None, MAX_CANDIDATES)
     n_before = len(cm)
+    d0 = time.perf_counter()
+    main_inside = mainline_in_domain(MergeState(ramp[0], outer, inner), P)  # one mainline per round
+    ctl.domain_time += time.perf_counter() - d0
     for R, pl in zip(sorted(ramp, key=lambda v: (-v.x, v.id)), plans, strict=True):
         st.decisions += 1
         state = MergeState(R, outer, inner)
         d0 = time.perf_counter()
-        inside = in_domain(state, P)
+        inside = main_inside and ramp_in_domain(R, P)  # = strategies.domain.in_domain(state)
         ctl.domain_time += time.perf_counter() - d0
         st.out_of_domain += not inside
         if pl.path != ("fallback",):

@@ -127,6 +127,12 @@ class SymArith:
     def and_(self, *bs: Any) -> Any:
         return z3.And(*[z3.BoolVal(b) if isinstance(b, bool) else b for b in bs]) if bs else z3.BoolVal(True)
 
+    def all_of(self, bs: Any) -> Any:
+        return self.and_(*bs)
+
+    def any_of(self, bs: Any) -> Any:
+        return self.or_(*bs)
+
     def or_(self, *bs: Any) -> Any:
         return z3.Or(*[z3.BoolVal(b) if isinstance(b, bool) else b for b in bs]) if bs else z3.BoolVal(False)
 
