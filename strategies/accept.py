@@ -18,6 +18,9 @@ with its whole body on the acceleration lane (x_merge ≥ L_R) at a speed Eq (15
   and merges then, v_merge = v_0;
 * v_0 < v_min (t_s = t_r^normal): on reaching v_min (Eq (13), (14)) if x ≥ L_R by then,
   else at t_r if x ≥ L_R by then, else on reaching L_R at v* — each in closed form;
+* v_min out of reach (``safety.floor_waived``, Ref-17: R slowed or stopped far down the
+  lane, e.g. by the shield): it merges at the highest speed from which it could still
+  stop before L_b after a refused entry (Eq (14) solved for v), below v_min;
 * ``match`` (the gap's second try, ``state.gaps``): t_s = t_r^normal, and R merges at
   v_merge = v* — at t_r if x ≥ L_R by then, else on reaching L_R.  Merging near the
   leader's speed needs a far smaller gap than merging at v_min into faster traffic.
@@ -37,7 +40,7 @@ from fractions import Fraction
 from .cases import Ctx, planned
 from .params import Params
 from .plan import Plan
-from .safety import PLAN_CHECK, horizon, outside, traffic_pair
+from .safety import PLAN_CHECK, floor_waived, horizon, outside, traffic_pair
 from .state import Neighbourhood, reaches, t_normal
 
 
@@ -91,7 +94,19 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
         t_s, a, t_r = t_n, a_R, t_n + ar.div(v_star - R.v, a_R, "(13)")
         x_v = x_start + ar.div(v_min * v_min - R.v * R.v, 2 * a_R, "(14)")
         x_r = x_start + ar.div(v_star * v_star - R.v * R.v, 2 * a_R, "(14)")
-        if ar.decide(ar.le(L, x_v), "accept.on_at_vmin"):
+        if ar.decide(floor_waived(ar, P, R.vtype, R.x, R.v), "accept.restart"):
+            # Ref-17: v_min is out of reach; R merges at the highest speed v from which it
+            # can still stop before L_b (less plan_margin) after a refused entry:
+            # x_start + (v² − v_0²)/2A_R + v ρ + v²/2b_R = L_b − margin, Eq (14) solved.
+            rho, b_R = x.c(P.step), x.c(P.types[R.vtype].decel)
+            c2 = ar.div(x.c(1), 2 * a_R, "accept") + ar.div(x.c(1), 2 * b_R, "accept")
+            D = x.c(P.L_b - P.plan_margin) - x_start + ar.div(R.v * R.v, 2 * a_R, "(14)")
+            x.require(ar.lt(zero, D), "room to merge before L_b")
+            v_m = ar.div(ar.sqrt(rho * rho + 4 * c2 * D, "accept") - rho, 2 * c2, "accept")
+            x.require(ar.lt(R.v, v_m), "R speeds up to its merge")
+            t_m = t_n + ar.div(v_m - R.v, a_R, "(13)")
+            x_m = x_start + ar.div(v_m * v_m - R.v * R.v, 2 * a_R, "(14)")
+        elif ar.decide(ar.le(L, x_v), "accept.on_at_vmin"):
             t_m, v_m, x_m = t_n + ar.div(v_min - R.v, a_R, "(13)"), v_min, x_v
         elif ar.decide(ar.le(L, x_r), "accept.on_at_vstar"):
             t_m, v_m, x_m = t_r, v_star, x_r

@@ -64,6 +64,21 @@ def recoverable(ar: Arith, P: Params, gap: Num, dv: Num, decel: Num) -> Bool:
     return ar.or_(ar.le(dv, ar.num(0)), ar.le(dv * dv, 2 * decel * (gap - ar.num(P.S_safe))))
 
 
+def floor_waived(ar: Arith, P: Params, vtype: str, x0: Num, v0: Num) -> Bool:
+    """Eq (15)'s floor v_min is out of R's reach (DEVIATIONS Ref-17): from (x0, v0),
+    slower than v_min, speeding up at A_R from the lane start (Eq (14)) it would reach
+    v_min where it could no longer stop before L_b after a refused entry (Ref-14) —
+    x0⁺ + (v_min² − v0²) / 2A_R + v_min ρ + v_min² / 2b_R > L_b.  Then no merge is
+    admissible at all, and an R stopped there (a hand-back of the shield) would block
+    the ramp for good; it may merge slower than v_min, every gap obligation kept."""
+    t = P.types[vtype]
+    v_min = ar.num(P.v_min)
+    x_start = ar.max(x0, ar.num(0))
+    need = (x_start + (v_min * v_min - v0 * v0) * ar.num(1 / (2 * t.accel))
+            + v_min * ar.num(P.step) + v_min * v_min * ar.num(1 / (2 * t.decel)))
+    return ar.and_(ar.lt(v0, v_min), ar.lt(ar.num(P.L_b), need))
+
+
 def lane_pairs(plan: Plan) -> list[tuple[str, str, str]]:
     """(lane, leader, follower) for every ordered pair of a lane's front-to-back order."""
     return [(lane, ids[i], ids[j]) for lane, ids in plan.order.items()
@@ -82,10 +97,12 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
         out.append((f"speed:{vp.id}", ar.and_(*[ar.and_(ar.le(zero, v), ar.le(v, v_max)) for v in speeds])))
     if plan.merge_time is not None:
         vm, xm = plan.v_merge, plan.merge_x
-        out.append(("speed.merge", ar.and_(ar.le(ar.num(P.v_min), vm), ar.le(vm, v_max))))
+        R = plan.vehicle(plan.order["ramp"][0])
+        waived = floor_waived(ar, P, R.vtype, R.traj.x0, R.traj.v0)
+        out.append(("speed.merge", ar.and_(ar.or_(ar.le(ar.num(P.v_min), vm), waived), ar.le(vm, v_max))))
         # Ref-14: if the shield refuses R's entry at the last step (traffic outside the plan
         # did not behave as predicted), R must still be able to stop before L_b.
-        b = P.types[plan.vehicle(plan.order["ramp"][0]).vtype].decel
+        b = P.types[R.vtype].decel
         stop = xm + vm * ar.num(P.step) + vm * vm * ar.num(1 / (2 * b))
         out.append(("lane.end", ar.and_(ar.le(zero, xm), ar.le(stop, ar.num(P.L_b)))))
     # Between planned vehicles gaps are checked for every t >= 0 under the plan's final

@@ -132,6 +132,19 @@ def everyone(ar: Arith, plan: Plan, nb: Neighbourhood) -> tuple[list[VehiclePlan
     return out, planned
 
 
+def out_of_reach(ar: Arith, P: Params, R: VehiclePlan) -> Bool:
+    """Where Eq (15)'s floor is waived (DEVIATIONS Ref-17), stated here on its own, not
+    read from the controller: R starts slower than v_min, and even at full acceleration
+    from where it is on the acceleration lane (or its start) it would reach v_min past
+    the point from which it could still stop before L_b braking at its decel after one
+    step at v_min."""
+    t = P.types[R.vtype]
+    v0, x0, v_min = R.traj.v0, R.traj.x0, ar.num(P.v_min)
+    x_at_vmin = ar.max(x0, ar.num(0)) + (v_min * v_min - v0 * v0) * ar.num(1 / (2 * t.accel))
+    stop = v_min * ar.num(P.step) + v_min * v_min * ar.num(1 / (2 * t.decel))
+    return ar.and_(ar.lt(v0, v_min), ar.lt(ar.num(P.L_b), x_at_vmin + stop))
+
+
 def checks(ar: Arith, P: Params, plan: Plan, nb: Neighbourhood, post_merge: Num) -> list[Check]:
     """Every obligation instance that applies to ``plan`` (SPEC §3), stated from the
     trajectories and lane changes alone — not from the plan's own merge point or order."""
@@ -153,8 +166,10 @@ def checks(ar: Arith, P: Params, plan: Plan, nb: Neighbourhood, post_merge: Num)
     t_m = R.lane_change if R.to_lane == "outer" else None
     if t_m is not None:
         x_m, v_m = position_at(ar, R.traj, t_m), speed_at(ar, R.traj, t_m)
+        waived = out_of_reach(ar, P, R)
+        # Eq (15), its floor waived where v_min is out of R's reach (Ref-17).
         out.append(Check("speed", "v_merge in [v_min, v_max] (Eq 15)", lambda a, _t:
-                         a.and_(a.le(a.num(P.v_min), v_m), a.le(v_m, v_max))))
+                         a.and_(a.or_(a.le(a.num(P.v_min), v_m), waived), a.le(v_m, v_max))))
         out.append(Check("lane.end", "0 <= x_merge <= L_b", lambda a, _t:
                          a.and_(a.le(zero, x_m), a.le(x_m, a.num(P.L_b)))))
     else:

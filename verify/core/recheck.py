@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
+from strategies.accept import accept
 from strategies.arith import ExactArith, Num, Undecided, Undefined
 from strategies.cases import Ctx, Infeasible, plan_for
 from strategies.controllers import decide_or_fallback, plan
@@ -46,7 +47,7 @@ def violation(controller: str, shape: Shape, values: dict[str, Fraction], dom: D
         if obligation == "defined":
             x = Ctx(ar, P, controller)
             try:
-                plan = plan_for(x, nb)
+                plan = accept(x, nb) if nb.p is None else plan_for(x, nb)
                 for name, cond in conditions(ar, P, plan):
                     x.require(cond, name)
             except Undefined as e:
