@@ -18,7 +18,8 @@ RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after
 
 def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:
     """Every ramp vehicle past ``CONTROL_X`` in no plan and not under the shield is
-    decided once it is due (every ``REPLAN_PERIOD`` s), all due ones in one round
+    decided once it is due (on entering, then at every whole ``REPLAN_PERIOD``), all due
+    ones in one round
     (``decide.round_of``); until it has a plan it follows ``fallback`` (``waiting``)."""
     due = []
     for x_R, R in rows[0]:
@@ -27,7 +28,9 @@ def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, r
         if x_R < 0.0 and res[R][SPEED] <= 0.0:
             continue  # at rest short of the lane no case plans R (Ref-15): it stays on fallback
         if t + 1e-9 >= ctl.next_ask.get(R, -math.inf):
-            ctl.next_ask[R] = t + REPLAN_PERIOD
+            # Asked again on the next whole period, so that the waiting vehicles share
+            # rounds (one look at the mainline's domain per round, ``decide.round_of``).
+            ctl.next_ask[R] = (math.floor(t / REPLAN_PERIOD + 1e-9) + 1) * REPLAN_PERIOD
             due.append((x_R, R))
     if due:
         round_of(ctl, veh_api, t, k, res, rows, due)
