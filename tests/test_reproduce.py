@@ -13,6 +13,7 @@ import pytest
 from scenarios import reproduce
 from scenarios.experiment import SHIELD_REASONS, crossing, free_flow_time, mean_delay, mean_speed, section
 from scenarios.reproduce import ci95, improvement
+from scenarios.reproduce_stats import both_readings, fieller95, ratio_ci95, ratio_improvement
 from scenarios.traffic import Demand, departures
 
 # --- metrics on hand-computed numbers ------------------------------------------------------
@@ -64,6 +65,44 @@ def test_ci95_t_interval() -> None:
     half = 2.776 * math.sqrt(10.0) / math.sqrt(5)
     assert (lo, hi) == (pytest.approx(14 - half), pytest.approx(14 + half))
     assert ci95([5.0]) is None
+
+
+def test_ratio_of_means_eq36() -> None:
+    # means 51 and 7: I = (1 − 7/51)·100 = 86.27 %, while the per-seed rates −100 % and 90 %
+    # average to −5 %: the two readings of Eq (36) differ where the seeds differ.
+    nc, pc = [2.0, 100.0], [4.0, 10.0]
+    assert ratio_improvement(nc, pc) == pytest.approx(100.0 * (1 - 7 / 51))
+    b = both_readings(nc, pc)
+    assert b["per_seed_mean"] == pytest.approx(-5.0) and b["ratio_of_means"] == pytest.approx(86.27)
+    # speeds: (mean_pc / mean_nc − 1)·100 = (7/51 − 1)·100
+    assert ratio_improvement(nc, pc, higher_is_better=True) == pytest.approx(100.0 * (7 / 51 - 1))
+    # pairs with a NaN are left out of both means
+    assert ratio_improvement([2.0, math.nan, 100.0], [4.0, 1.0, 10.0]) == pytest.approx(100.0 * (1 - 7 / 51))
+
+
+def test_fieller_interval_by_hand() -> None:
+    # x = nc constant (s_xx = s_xy = 0): Fieller reduces to ȳ/x̄ ± t s_y / (√K x̄).
+    # ȳ = 2, x̄ = 4, s_y = 1, K = 3, t = 4.303: 0.5 ± 4.303 / (√3 · 4) = 0.5 ± 0.62108.
+    half = 4.303 / (math.sqrt(3) * 4)
+    lo, hi = fieller95([4.0, 4.0, 4.0], [1.0, 2.0, 3.0])  # type: ignore[misc]
+    assert (lo, hi) == (pytest.approx(0.5 - half), pytest.approx(0.5 + half))
+    # Through Eq (36): delays [(1 − hi)·100, (1 − lo)·100] = [−12.108, 112.108] around I = 50;
+    # speeds [(lo − 1)·100, (hi − 1)·100] = [−112.108, 12.108] around I = −50.
+    d = ratio_ci95([4.0, 4.0, 4.0], [1.0, 2.0, 3.0])
+    v = ratio_ci95([4.0, 4.0, 4.0], [1.0, 2.0, 3.0], higher_is_better=True)
+    assert d == [pytest.approx(-12.108, abs=1e-3), pytest.approx(112.108, abs=1e-3)]
+    assert v == [pytest.approx(-112.108, abs=1e-3), pytest.approx(12.108, abs=1e-3)]
+    # pc exactly proportional to nc (pc = nc / 2): no residual variance, the interval is the point.
+    # With x̄ = 11, s_xx = 1, s_xy = 0.5, s_yy = 0.25 the discriminant is 0 and R = 0.5 twice.
+    lo, hi = fieller95([10.0, 11.0, 12.0], [5.0, 5.5, 6.0])  # type: ignore[misc]
+    assert lo == pytest.approx(0.5, abs=1e-6) and hi == pytest.approx(0.5, abs=1e-6)
+    # x̄ = 2 with s_x = 1 over 3 seeds is not significantly non-zero (a = 4 − 4.303²/3 < 0): unbounded.
+    assert fieller95([1.0, 2.0, 3.0], [0.5, 1.0, 1.5]) is None
+    assert fieller95([5.0], [1.0]) is None and both_readings([5.0], [1.0])["ratio_ci95"] is None
+    # The per-seed reading of both_readings is the old t-interval of the per-seed rates.
+    b = both_readings([4.0, 4.0, 4.0], [1.0, 2.0, 3.0])
+    per = ci95([75.0, 50.0, 25.0])
+    assert b["per_seed_ci95"] == [round(per[0], 2), round(per[1], 2)]  # type: ignore[index]
 
 
 def test_demand_deterministic_and_trucks_outer_only() -> None:
