@@ -1,20 +1,28 @@
 """Short experiment runs in real SUMO (libsumo, no mocks): the shield intervenes and is
-counted, decisions outside the proofs' domain are counted, and the summary is
-deterministic."""
+counted, decisions outside the proofs' domain are counted, the summary is deterministic;
+the measurements of a run (total delay, braking beyond Table 1, ssm conflicts) on hand-made
+inputs and on real runs."""
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from scenarios.experiment import SHIELD_REASONS, TIMING_KEYS, RunSpec, run
+from scenarios.experiment.measure import origin_of
+from scenarios.experiment.ssm import TTC_MAX, conflicts
+from scenarios.experiment.totals import Outcome, total_delay
+from scenarios.traffic import Demand, departures
 
 # 1400 veh/h/lane and 600 veh/h on the ramp, seed 1, 60 s warm-up + 240 s: plans are
 # adopted and merge, and once a planned vehicle's Safe_ρ fails against a vehicle ahead, so
 # the shield must brake it (measured: 4 adopted, 3 merged by plan, 1 monitor hand-back).
-SPEC = RunSpec(1400, 600, "preemptive", 1, 60.0, 240.0)
+# Every vehicle carries SUMO's ssm device (``ssm_conflicts``).
+SPEC = RunSpec(1400, 600, "preemptive", 1, 60.0, 240.0, ssm=True)
 
 
 def _bytes(res: dict[str, Any]) -> bytes:
@@ -24,6 +32,12 @@ def _bytes(res: dict[str, Any]) -> bytes:
 @pytest.fixture(scope="module")
 def runs() -> tuple[dict[str, Any], dict[str, Any]]:
     return run(SPEC), run(SPEC)
+
+
+@pytest.fixture(scope="module")
+def plain() -> dict[str, Any]:
+    """SPEC without the ssm device."""
+    return run(replace(SPEC, ssm=False))
 
 
 @pytest.mark.sumo
@@ -63,3 +77,115 @@ def test_same_seed_same_summary_bytes(runs: tuple[dict[str, Any], dict[str, Any]
     assert _bytes(a) == _bytes(b)
     other = run(RunSpec(1000, 300, "preemptive", 1, 60.0, 60.0))
     assert _bytes(other) != _bytes(a)  # the comparison can fail
+
+
+# --- measurements on hand-made inputs -------------------------------------------------------
+
+SSM_LOG = """<?xml version="1.0" encoding="UTF-8"?>
+<SSMLog>
+    <conflict begin="70.00" end="80.00" ego="o1" foe="o2">
+        <minTTC time="72.00" position="0,0" type="2" value="1.20" speed="4.0"/>
+    </conflict>
+    <conflict begin="70.00" end="80.00" ego="o2" foe="o1">
+        <minTTC time="72.00" position="0,0" type="3" value="1.20" speed="0.0"/>
+    </conflict>
+    <conflict begin="90.00" end="95.00" ego="r1" foe="o3">
+        <minTTC time="91.00" position="0,0" type="7" value="0.80" speed="3.0"/>
+    </conflict>
+    <conflict begin="10.00" end="20.00" ego="o4" foe="o5">
+        <minTTC time="12.00" position="0,0" type="2" value="0.50" speed="3.0"/>
+    </conflict>
+    <conflict begin="100.00" end="110.00" ego="o6" foe="o7">
+        <minTTC time="101.00" position="0,0" type="2" value="1.50" speed="3.0"/>
+    </conflict>
+    <conflict begin="100.00" end="110.00" ego="o8" foe="o9">
+        <minTTC time="NA" position="NA" type="NA" value="NA" speed="NA"/>
+    </conflict>
+</SSMLog>
+"""
+
+
+def test_ssm_conflicts_parsing(tmp_path: Path) -> None:
+    """Each pair once (ego and foe swapped), only minTTC < 1.5 s inside [begin, end), NA skipped."""
+    path = tmp_path / "ssm.xml"
+    path.write_text(SSM_LOG, encoding="utf-8")
+    c = conflicts(path, 60.0, 300.0, {"r1"})
+    # o1/o2 once; r1/o3 (controlled, merging type); o4/o5 before the window; o6/o7 at 1.5 s (not < 1.5)
+    assert c == {"conflicts": 2, "controlled": 1, "other": 1, "following": 1, "merging": 1, "min_ttc": 0.8}
+    assert conflicts(path, 0.0, 300.0, set())["conflicts"] == 3
+    assert conflicts(tmp_path / "missing.xml", 0.0, 1.0, set())["conflicts"] == 0
+
+
+def test_total_delay_by_hand() -> None:
+    """Two measured mainline vehicles, one unfinished, one unserved; one unfinished ramp vehicle."""
+    d = Outcome(
+        scheduled={"o1": 100.0, "o2": 110.0, "o3": 120.0, "o4": 130.0, "r1": 100.0},
+        section_delay={"o1": 2.0, "o2": 4.0},
+        depart_delay={"o1": 1.0, "o2": 3.0, "o3": 5.0, "r1": 0.0},
+        pending=frozenset({"o4"}), t_stop=200.0, t_in={"o3": 150.0, "r1": 110.0},
+        t_min={"main": 55.8, "ramp": 44.4})
+    t = total_delay(d, origin_of)
+    m = t["main"]
+    assert (m["measured"], m["unfinished"], m["unserved"]) == (2, 1, 1)
+    assert m["delay"] == pytest.approx(3.0) and m["insertion_delay"] == pytest.approx(2.0)
+    assert m["total"] == pytest.approx(5.0) and m["unserved_wait"] == pytest.approx(70.0)
+    # lower bound: (3 + 7 + [5 + max(0, 200 − 150 − 55.8)] + 70) / 4 = 85 / 4
+    assert m["total_with_unserved"] == pytest.approx(85.0 / 4)
+    r = t["ramp"]
+    assert (r["measured"], r["unfinished"], r["unserved"]) == (0, 1, 0)
+    assert r["total_with_unserved"] == pytest.approx(200.0 - 110.0 - 44.4)
+
+
+# --- measurements on real runs --------------------------------------------------------------
+
+
+@pytest.mark.sumo
+def test_ssm_device_leaves_the_run_unchanged(runs: tuple[dict[str, Any], dict[str, Any]],
+                                             plain: dict[str, Any]) -> None:
+    """The device only observes: every measurement but the conflicts is the same without it."""
+    a = runs[0]
+    skip = (*TIMING_KEYS, "spec", "ssm_conflicts")
+    assert "ssm_conflicts" in a and "ssm_conflicts" not in plain
+    assert {k: v for k, v in a.items() if k not in skip} == {k: v for k, v in plain.items() if k not in skip}
+
+
+@pytest.mark.sumo
+def test_ssm_conflicts_of_a_real_run(runs: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    c = runs[0]["ssm_conflicts"]
+    assert c["conflicts"] == c["controlled"] + c["other"]
+    assert c["following"] + c["merging"] <= c["conflicts"]
+    if c["conflicts"]:
+        assert c["min_ttc"] is not None and 0.0 <= c["min_ttc"] < TTC_MAX
+    else:
+        assert c["min_ttc"] is None
+
+
+@pytest.mark.sumo
+def test_hard_braking_and_controlled_vehicles(runs: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    a = runs[0]
+    h = a["hard_braking"]
+    # The same events as emergency_braking, split by who braked.
+    assert h["controlled"] + h["other"] == a["emergency_braking"]
+    assert h["controlled_vehicles"] <= h["controlled"] and h["other_vehicles"] <= h["other"]
+    for who in ("controlled", "other"):
+        if h[who]:
+            assert h[f"{who}_max_decel"] > 4.0  # beyond Table 1 decel (CAT 4.0, CAV 4.5 m/s²)
+    n_ramp = sum(1 for d in departures(Demand(SPEC.mainline, SPEC.ramp, SPEC.warmup + SPEC.duration,
+                                              SPEC.seed, SPEC.truck_share)) if d.origin == "ramp")
+    assert a["controlled_vehicles"] >= n_ramp
+    cooperative = {p for p in a["control"]["paths"] if p.split("/")[0] != "gap.accept"}
+    if cooperative:  # a cooperative plan puts mainline vehicles under control too
+        assert a["controlled_vehicles"] > n_ramp
+
+
+@pytest.mark.sumo
+def test_total_delay_of_a_real_run(runs: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    a = runs[0]
+    for o in ("main", "ramp"):
+        t = a["total_delay"][o]
+        assert t["measured"] == a[f"{o}_n"]  # the vehicles of the Eq (33) delay
+        if t["measured"]:
+            assert t["delay"] == pytest.approx(a[f"{o}_delay"])
+            assert t["total"] == pytest.approx(t["delay"] + t["insertion_delay"])
+            assert t["insertion_delay"] >= 0.0
+        assert t["unserved"] <= a["pending_end"]

@@ -3,6 +3,10 @@ metric functions of Eq (33)–(35), the per-step observations, the summary and t
 
 Warm-up excluded: only vehicles scheduled to depart at t ≥ warm-up are measured;
 per-step quantities only in [warm-up, warm-up + duration).
+
+Braking beyond Table 1: a one-step speed drop beyond the type's decel × step (``decel_dv``)
+starts an event (``emergency_braking`` counts them all); the events are also kept per
+vehicle so that ``hard_braking`` can split them into controlled and other vehicles.
 """
 
 from __future__ import annotations
@@ -68,6 +72,8 @@ class Meas:
     veh: dict[str, list[Any]] = field(default_factory=dict)
     emergency: int = 0
     emergency_max: float = 0.0
+    hard: dict[str, int] = field(default_factory=dict)  # braking events beyond decel, per vehicle
+    hard_max: dict[str, float] = field(default_factory=dict)  # the largest such drop / dt, per vehicle
     v_sum: dict[str, float] = field(default_factory=lambda: {"main": 0.0, "ramp": 0.0})
     v_n: dict[str, int] = field(default_factory=lambda: {"main": 0, "ramp": 0})
     bins: dict[int, list[float]] = field(default_factory=dict)
@@ -111,9 +117,12 @@ def measure(m: Meas, t: float, res: Results, lane_map: LaneMap,
             if drop > s[5]:
                 if not s[6]:
                     m.emergency += 1
+                    m.hard[vid] = m.hard.get(vid, 0) + 1
                 s[6] = True
                 if drop / dt > m.emergency_max:
                     m.emergency_max = drop / dt
+                if drop / dt > m.hard_max.get(vid, 0.0):
+                    m.hard_max[vid] = drop / dt
             else:
                 s[6] = False
         if s[2] <= x <= X_OUT:
@@ -125,6 +134,29 @@ def measure(m: Meas, t: float, res: Results, lane_map: LaneMap,
                 acc[1] += 1  # type: ignore[index]
         if tracing and li < 2:
             m.trace.append((round(t, 1), round(x, 1), round(v, 2), li, 1 if vid[0] == "r" else 0))
+
+
+def origin_of(vid: str) -> str:
+    """``"ramp"`` for the ramp stream's ids (``r…``, ``scenarios.traffic``), else ``"main"``."""
+    return "ramp" if vid[0] == "r" else "main"
+
+
+def section_delays(m: Meas, P: Params) -> dict[str, float]:
+    """Eq (33)–(34) per vehicle through the measured section: t_out − t_in − t_min."""
+    t_min = {o: free_flow_time(section(o, P)[1]) for o in ("main", "ramp")}
+    return {v: m.t_out[v] - m.t_in[v] - t_min[origin_of(v)] for v in m.t_out if v in m.t_in}
+
+
+def hard_braking(m: Meas, controlled: set[str]) -> dict[str, Any]:
+    """Braking events beyond Table 1 decel in the window, split into ``controlled``
+    vehicles and the others: events, distinct vehicles, the largest deceleration (m/s²)."""
+    out: dict[str, Any] = {}
+    for name, keep in (("controlled", True), ("other", False)):
+        vids = sorted(v for v in m.hard if (v in controlled) == keep)
+        out[name] = sum(m.hard[v] for v in vids)
+        out[f"{name}_vehicles"] = len(vids)
+        out[f"{name}_max_decel"] = round(max((m.hard_max.get(v, 0.0) for v in vids), default=0.0), 2)
+    return out
 
 
 def summary(m: Meas, P: Params) -> dict[str, Any]:
@@ -147,14 +179,18 @@ def summary(m: Meas, P: Params) -> dict[str, Any]:
     return out
 
 
-def tripinfo(path: Path, warmup: float, P: Params) -> dict[str, Any]:
-    """timeLoss and the insertion backlog (departDelay) of the measured vehicles."""
+def tripinfo(path: Path, warmup: float, P: Params,
+             depart_delay: dict[str, float] | None = None) -> dict[str, Any]:
+    """timeLoss and the insertion backlog (departDelay) of the measured vehicles; every
+    vehicle's departDelay (inserted vehicles only: write-unfinished) into ``depart_delay``."""
     acc: dict[str, dict[str, list[float]]] = {
         o: {"timeLoss": [], "departDelay": []} for o in ("main", "ramp")
     }
     if path.is_file():
         for el in ET.parse(path).getroot().iter("tripinfo"):
             delay = float(el.get("departDelay", 0.0))
+            if depart_delay is not None:
+                depart_delay[el.get("id", "")] = delay
             if float(el.get("depart", 0.0)) - delay < warmup - 1e-9:
                 continue
             o = "ramp" if el.get("id", "")[0] == "r" else "main"

@@ -1,4 +1,11 @@
-"""One run of the experiment: ``RunSpec``, SUMO's options, ``run`` and the per-step loop."""
+"""One run of the experiment: ``RunSpec``, SUMO's options, ``run`` and the per-step loop.
+
+Besides the per-step measurements (``measure``) a run reports ``total_delay`` (section
+delay + insertion delay, unserved demand: ``totals``), ``hard_braking`` (braking beyond
+Table 1 decel by controlled vehicles — every ramp vehicle and every vehicle that was ever
+under a plan — and by the others) and, with ``RunSpec.ssm``, ``ssm_conflicts`` (SUMO's ssm
+device on every vehicle, TTC < 1.5 s: ``ssm``).
+"""
 
 from __future__ import annotations
 
@@ -15,12 +22,18 @@ from scenarios.experiment.measure import (
     TRACE_SPAN,
     X_OUT,
     Meas,
+    free_flow_time,
+    hard_braking,
     measure,
+    origin_of,
     section,
+    section_delays,
     summary,
     tripinfo,
 )
 from scenarios.experiment.observe import VARIABLES
+from scenarios.experiment.ssm import conflicts, ssm_options
+from scenarios.experiment.totals import Outcome, total_delay
 from scenarios.network import Geometry, build_network, geometry
 from scenarios.replay import sumo_options
 from scenarios.traffic import Demand, demand_xml, departures
@@ -43,14 +56,37 @@ class RunSpec:
     duration: float
     truck_share: float = 0.2
     trace: bool = False  # record outer-lane and ramp trajectories (figures)
+    ssm: bool = False  # equip every vehicle with SUMO's ssm device (``ssm_conflicts``)
 
 
-def options(spec: RunSpec, net: Path, routes: Path, trip: Path, P: Params) -> list[str]:
+@dataclass
+class RunEnd:
+    """What the step loop hands to ``run`` besides the summary."""
+
+    meas: Meas
+    controlled: set[str]  # ramp vehicles and every vehicle ever under a plan
+    pending: frozenset[str]  # vehicles never inserted when the run stopped
+    t_stop: float  # s simulated
+
+
+def options(spec: RunSpec, net: Path, routes: Path, trip: Path, P: Params,
+            ssm_file: Path | None = None) -> list[str]:
     opts = sumo_options(net, routes, P)
     opts[opts.index("--seed") + 1] = str(spec.seed)
     end = spec.warmup + spec.duration + DRAIN
+    extra = ssm_options(ssm_file) if spec.ssm and ssm_file is not None else []
     return [*opts, "--end", repr(end), "--tripinfo-output", str(trip),
-            "--tripinfo-output.write-unfinished", "true"]
+            "--tripinfo-output.write-unfinished", "true", *extra]
+
+
+def under_plan(ctl: Any) -> set[str]:
+    """The vehicles ``ctl`` (the ``preemptive`` driver) controls now, read only: its
+    ``owner`` and ``tracks`` maps (vehicle -> plan / per-step samples) and the vehicles
+    braking under the shield after a plan (``braking``)."""
+    out: set[str] = set()
+    for name in ("owner", "tracks", "braking"):
+        out.update(getattr(ctl, name, ()))
+    return out
 
 
 def run(spec: RunSpec, P: Params = DEFAULT) -> dict[str, Any]:
@@ -67,16 +103,26 @@ def run(spec: RunSpec, P: Params = DEFAULT) -> dict[str, Any]:
     vtypes = {d.id: d.vtype for d in deps}
     tmp = Path(tempfile.mkdtemp(prefix="mergeproof-exp-"))
     try:
-        routes, trip = tmp / "demand.rou.xml", tmp / "tripinfo.xml"
+        routes, trip, ssm = tmp / "demand.rou.xml", tmp / "tripinfo.xml", tmp / "ssm.xml"
         routes.write_text(demand_xml(demand, P, geo), encoding="utf-8")
-        opts = options(spec, net, routes, trip, P)
+        opts = options(spec, net, routes, trip, P, ssm)
         if libsumo.isLoaded():
             libsumo.load(opts)
         else:
             libsumo.start(["sumo", *opts])
-        out = simulate(spec, P, geo, deps, vtypes)
-        libsumo.load(["-n", str(net), "--no-step-log", "true", "--end", "0"])  # flush tripinfo
-        out["tripinfo"] = tripinfo(trip, spec.warmup, P)
+        out, end = simulate(spec, P, geo, deps, vtypes)
+        libsumo.load(["-n", str(net), "--no-step-log", "true", "--end", "0"])  # flush the outputs
+        depart_delay: dict[str, float] = {}
+        out["tripinfo"] = tripinfo(trip, spec.warmup, P, depart_delay)
+        scheduled = {d.id: d.depart for d in deps if d.depart >= spec.warmup - 1e-9}
+        t_min = {o: free_flow_time(section(o, P)[1]) for o in ("main", "ramp")}
+        outcome = Outcome(scheduled, section_delays(end.meas, P), depart_delay, end.pending, end.t_stop,
+                          end.meas.t_in, t_min)
+        out["total_delay"] = total_delay(outcome, origin_of)
+        out["hard_braking"] = hard_braking(end.meas, end.controlled)
+        out["controlled_vehicles"] = len(end.controlled)
+        if spec.ssm:
+            out["ssm_conflicts"] = conflicts(ssm, spec.warmup, spec.warmup + spec.duration, end.controlled)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     out["wall_s"] = round(time.perf_counter() - wall0, 2)
@@ -85,7 +131,7 @@ def run(spec: RunSpec, P: Params = DEFAULT) -> dict[str, Any]:
 
 def simulate(
     spec: RunSpec, P: Params, geo: Geometry, deps: list[Any], vtypes: dict[str, str]
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], RunEnd]:
     import libsumo
 
     veh_api, sim = libsumo.vehicle, libsumo.simulation
@@ -98,6 +144,7 @@ def simulate(
         x_in={d.id: section(d.origin, P)[0] for d in deps}, measured=measured,
     )
     ctl = Preemptive(P, geo, vtypes, lane_map) if spec.strategy == "preemptive" else None
+    controlled = {d.id for d in deps if origin_of(d.id) == "ramp"}
     collisions: list[dict[str, Any]] = []
     seen: set[frozenset[str]] = set()
     res: dict[str, dict[int, Any]] = {}
@@ -141,10 +188,12 @@ def simulate(
             c0 = time.perf_counter()
             ctl.after_step(veh_api, k, res)
             ctl_time += time.perf_counter() - c0
+            controlled |= under_plan(ctl)
         if k >= k_end and k % 10 == 0 and not any(s[3] and s[0] < X_OUT for s in m.veh.values()) \
                 and not sim.getPendingVehicles():
             break  # the drain is over: every measured vehicle has left the measured section
-    pending = len(sim.getPendingVehicles())
+    pending_ids = frozenset(sim.getPendingVehicles())
+    pending = len(pending_ids)
     out: dict[str, Any] = {"spec": asdict(spec), "collisions": collisions, "pending_end": pending,
                            "expected": len(deps), "n_measured": len(measured)}
     out.update(summary(m, P))
@@ -155,4 +204,4 @@ def simulate(
         out["domain_time_s"] = round(ctl.domain_time, 2)
     if spec.trace:
         out["trace"] = m.trace
-    return out
+    return out, RunEnd(m, controlled, pending_ids, round(k * dt, 1))
