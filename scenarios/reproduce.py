@@ -1,15 +1,19 @@
 """``mergeproof reproduce``: the paper's experiment (§4), no control vs preemptive.
 
-Nine flow combinations × {none, preemptive} × K seeds, spread over ≤ 2 spawned
-processes (libsumo runs one simulation per process).  Writes ``table2.json``
-(``mergeproof.table2/1``), ``README.md`` and the figures to ``reports/paper/`` (full run)
-or ``reports/paper-quick/`` (``--quick``, which never touches the full results).
+Nine flow combinations × {none, preemptive} × K seeds, plus the no-ramp floor (``none``
+with ramp flow 0 at each mainline flow, the same K seeds) and the truck-share sensitivity
+(one combination, both strategies, ``SENSITIVITY_SHARES``, the first ``sens_seeds`` seeds;
+the runs it shares with the main table are not repeated), spread over ≤ 2 spawned
+processes (libsumo runs one simulation per process).  SUMO's ssm device equips every
+vehicle in the first ``ssm_seeds`` seeds of the main table and of the sensitivity runs
+(``scenarios.experiment.ssm``; it costs ≈ 0.8× SUMO's own stepping time).  Writes
+``table2.json`` (``mergeproof.table2/1``), ``README.md`` and the figures to
+``reports/paper/`` (full run) or ``reports/paper-quick/`` (``--quick``, which never touches
+the full results).
 
-Improvement rates: Eq (36) I = (1 − m_pc / m_nc) × 100 for delays and fuel (lower is
-better), (m_pc / m_nc − 1) × 100 for speeds (higher is better).  The row value is the
-mean over seeds of the per-seed rate (the two strategies of one seed see the same
-demand); ``ci95`` is the t-interval mean ± t_{0.975, K−1} · s / √K of those rates
-(null for K = 1).
+Improvement rates: Eq (36) in both readings, per-seed mean with its t-interval and ratio
+of the means with Fieller's interval (``scenarios.reproduce_stats``); aggregation in
+``scenarios.reproduce_rows``.
 """
 
 from __future__ import annotations
@@ -24,11 +28,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from scenarios.experiment import SHIELD_REASONS, RunSpec
+from scenarios.errors import InputError
+from scenarios.experiment import RunSpec
 from scenarios.experiment import run as run_one
-from scenarios.reproduce_report import FIG_COMBOS, figures, readme
-from scenarios.reproduce_stats import ci95, improvement, mean, sum_counts
+from scenarios.reproduce_figures import FIG_COMBOS, figures
+from scenarios.reproduce_report import readme
+from scenarios.reproduce_rows import index, row, sensitivity
+from scenarios.reproduce_stats import ci95, improvement
 from scenarios.traffic import MAINLINE_FLOWS, RAMP_FLOWS, TRUCK_SHARE
+from strategies.params import DEFAULT
 
 FORMAT = "mergeproof.table2/1"
 FULL_DIR, QUICK_DIR = Path("reports/paper"), Path("reports/paper-quick")
@@ -39,23 +47,50 @@ PAPER_TABLE2 = {
     (1400, 300): (6.39, 1.91, 70.11), (1400, 500): (7.63, 2.14, 71.95), (1400, 600): (9.78, 1.72, 82.41),
     (1800, 300): (12.7, 2.07, 83.70), (1800, 500): (17.63, 2.33, 86.78), (1800, 600): (22.55, 2.20, 90.24),
 }
-# Two-sided 95 % Student t quantiles t_{0.975, df}, df = 1..30 (beyond: normal).
+SENSITIVITY_COMBO = (1400, 500)
+SENSITIVITY_SHARES = (0.0, 0.2, 0.4)
+TRUCK_SHARE_MAX = 0.5  # mainline trucks all use the outer lane, whose truck share is 2 f
+# Keys of table2.json that measure this machine, not the experiment (left out of byte comparisons).
+TIMING_KEYS = ("wall_s", "load_start", "load_end", "run_seconds")
 
 
 @dataclass(frozen=True)
 class Config:
+    """What one ``mergeproof reproduce`` runs."""
+
     seeds: int
     warmup: float
     duration: float
     combos: tuple[tuple[int, int], ...]
     out: Path
+    truck_share: float = TRUCK_SHARE
+    sens_seeds: int = 3  # seeds of each sensitivity row
+    ssm_seeds: int = 2  # seeds of the main table (and sensitivity) that carry the ssm device
+    sens_combo: tuple[int, int] = SENSITIVITY_COMBO
+    sens_shares: tuple[float, ...] = SENSITIVITY_SHARES
 
 
-def config(quick: bool, seeds: int | None) -> Config:
+def truck_share(value: Any) -> float:
+    """``--truck-share``: a number in [0, 0.5]; anything else is an ``InputError``."""
+    if value is None:
+        return TRUCK_SHARE
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        f = math.nan
+    if not 0.0 <= f <= TRUCK_SHARE_MAX:
+        raise InputError("--truck-share", repr(value), f"must be a number in [0, {TRUCK_SHARE_MAX}]"
+                         " (mainline trucks all use the outer lane, whose truck share is twice it)")
+    return f
+
+
+def config(quick: bool, seeds: int | None, share: float = TRUCK_SHARE) -> Config:
     combos = tuple((m, r) for m in MAINLINE_FLOWS for r in RAMP_FLOWS)
     if quick:
-        return Config(seeds or 1, 120.0, 300.0, combos, QUICK_DIR)
-    return Config(seeds or 5, 300.0, 3600.0, combos, FULL_DIR)
+        k = seeds or 1
+        return Config(k, 120.0, 300.0, combos, QUICK_DIR, share, min(k, 1), min(k, 1))
+    k = seeds or 5
+    return Config(k, 300.0, 3600.0, combos, FULL_DIR, share, min(k, 3), min(k, 2))
 
 
 # --- running -------------------------------------------------------------------------------
@@ -66,14 +101,33 @@ def _work(spec: RunSpec) -> dict[str, Any]:
 
 
 def specs(cfg: Config) -> list[RunSpec]:
-    out = []
+    """Every run: the main table, the floors and the sensitivity rows, each run once."""
+    want: dict[tuple[int, int, str, int, float], RunSpec] = {}
+
+    def add(m: int, r: int, strategy: str, seed: int, share: float, trace: bool, ssm: bool) -> None:
+        key = (m, r, strategy, seed, share)
+        old = want.get(key)
+        if old is not None:
+            trace, ssm = trace or old.trace, ssm or old.ssm
+        want[key] = RunSpec(m, r, strategy, seed, cfg.warmup, cfg.duration, share, trace, ssm)
+
     for m, r in cfg.combos:
         for seed in range(cfg.seeds):
             for strategy in ("none", "preemptive"):
-                trace = seed == 0 and (m, r) in FIG_COMBOS
-                out.append(RunSpec(m, r, strategy, seed, cfg.warmup, cfg.duration, TRUCK_SHARE, trace))
-    # Longest first (heavy flows, controlled) so the two workers finish together.
-    out.sort(key=lambda s: (-(s.mainline * 2 + s.ramp) * (2 if s.strategy == "preemptive" else 1)))
+                add(m, r, strategy, seed, cfg.truck_share, seed == 0 and (m, r) in FIG_COMBOS,
+                    seed < cfg.ssm_seeds)
+    for m in sorted({m for m, _ in cfg.combos}):
+        for seed in range(cfg.seeds):
+            add(m, 0, "none", seed, cfg.truck_share, False, False)
+    m, r = cfg.sens_combo
+    for share in cfg.sens_shares:
+        for seed in range(cfg.sens_seeds):
+            for strategy in ("none", "preemptive"):
+                add(m, r, strategy, seed, share, False, seed < cfg.ssm_seeds)
+    out = list(want.values())
+    # Longest first (heavy flows, controlled, with the ssm device) so the two workers finish together.
+    out.sort(key=lambda s: (-(s.mainline * 2 + s.ramp) * (3 if s.strategy == "preemptive" else 1)
+                            * (1.5 if s.ssm else 1.0), s.mainline, s.ramp, s.strategy, s.seed, s.truck_share))
     return out
 
 
@@ -85,7 +139,8 @@ def execute(todo: list[RunSpec], workers: int = WORKERS, progress: bool = True) 
             out.append(res)
             if progress:
                 s = res["spec"]
-                print(f"[{i}/{len(todo)}] {s['mainline']}/{s['ramp']} {s['strategy']} seed {s['seed']}: "
+                print(f"[{i}/{len(todo)}] {s['mainline']}/{s['ramp']} {s['strategy']} seed {s['seed']}"
+                      f" trucks {s['truck_share']}{' ssm' if s.get('ssm') else ''}: "
                       f"{res['wall_s']:.1f} s, {len(res['collisions'])} collisions",
                       file=sys.stderr, flush=True)
     return out
@@ -93,78 +148,10 @@ def execute(todo: list[RunSpec], workers: int = WORKERS, progress: bool = True) 
 
 # --- aggregation -----------------------------------------------------------------------------
 
-METRICS = (  # (row key, run key, higher is better)
-    ("mainline_delay", "main_delay", False),
-    ("ramp_delay", "ramp_delay", False),
-    ("mainline_speed", "main_speed", True),
-    ("ramp_speed", "ramp_speed", True),
-    ("fuel", "fuel_g", False),
-    ("mainline_timeLoss", "main_timeLoss", False),
-    ("ramp_timeLoss", "ramp_timeLoss", False),
-    ("throughput", "throughput_vph", True),
-)
-
-
-def _get(res: dict[str, Any], key: str) -> float:
-    v = res.get(key, res.get("tripinfo", {}).get(key))
-    return float(v) if v is not None else math.nan
-
-
-def _r(x: float | None, nd: int = 3) -> float | None:
-    return None if x is None or not math.isfinite(x) else round(x, nd)
-
 
 def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
-    by: dict[tuple[int, int, str, int], dict[str, Any]] = {}
-    for res in results:
-        s = res["spec"]
-        by[(s["mainline"], s["ramp"], s["strategy"], s["seed"])] = res
-    out = []
-    for m, r in cfg.combos:
-        pairs = [(by[(m, r, "none", k)], by[(m, r, "preemptive", k)]) for k in range(cfg.seeds)]
-        row: dict[str, Any] = {"mainline": m, "ramp": r}
-        for name, key, hib in METRICS:
-            nc = [_get(a, key) for a, _ in pairs]
-            pc = [_get(b, key) for _, b in pairs]
-            imps = [improvement(a, b, hib) for a, b in zip(nc, pc, strict=True)]
-            ci = ci95(imps)
-            row[name] = {"none": _r(mean(nc)), "preemptive": _r(mean(pc)), "improvement": _r(mean(imps), 2),
-                         "ci95": None if ci is None else [_r(ci[0], 2), _r(ci[1], 2)]}
-        per = list(enumerate(STRATS))
-        row["collisions"] = {st: sum(len(p[i]["collisions"]) for p in pairs) for i, st in per}
-        row["collision_kinds"] = _kinds([b for _, b in pairs])
-        row["emergency_braking"] = {st: sum(p[i]["emergency_braking"] for p in pairs) for i, st in per}
-        row["insertion_backlog"] = {
-            st: {"pending_end": sum(p[i]["pending_end"] for p in pairs),
-                 "expected": sum(p[i]["expected"] for p in pairs),
-                 "main_departDelay_mean": _r(mean([_get(p[i], "main_departDelay_mean") for p in pairs])),
-                 "ramp_departDelay_mean": _r(mean([_get(p[i], "ramp_departDelay_mean") for p in pairs])),
-                 "ramp_departDelay_max": _r(max([_get(p[i], "ramp_departDelay_max") for p in pairs]))}
-            for i, st in per}
-        row["measured_vehicles"] = {st: {"main": sum(p[i]["main_n"] for p in pairs),
-                                         "ramp": sum(p[i]["ramp_n"] for p in pairs)} for i, st in per}
-        ctl = [b["control"] for _, b in pairs]
-        row["control"] = {k: sum(c[k] for c in ctl) for k in CONTROL_COUNTS}
-        row["control"]["max_divergence_m"] = max(c["max_divergence_m"] for c in ctl)
-        row["control"]["paths"] = sum_counts(c.get("paths", {}) for c in ctl)
-        row["control"]["shield"] = {k: sum(c["shield"][k] for c in ctl) for k in SHIELD_REASONS}
-        row["control"]["fail_reasons"] = sum_counts(c.get("fail_reasons", {}) for c in ctl)
-        ranks = sum_counts(c.get("candidate_rank", {}) for c in ctl)
-        row["control"]["candidate_rank"] = {k: ranks[k] for k in sorted(ranks, key=int)}
-        paper = PAPER_TABLE2[(m, r)]
-        row["paper_mainline_delay"] = {"none": paper[0], "preemptive": paper[1], "improvement": paper[2]}
-        out.append(row)
-    return out
-
-
-STRATS = ("none", "preemptive")
-CONTROL_COUNTS = (
-    "decisions", "out_of_domain", "adopted_out_of_domain", "adopted", "chained", "fallback",
-    "rejected_slow", "rejected_locked", "rejected_traffic", "rejected_cross", "rejected_entry",
-    "rejected_gate", "rejected_long", "rejected_late", "candidate_cap", "held", "takeovers", "undefined",
-    "no_candidate", "waited_behind", "handed_back", "shield_brake_steps", "lane_failures", "merged_plan",
-    "relaxed", "ramp_vehicles_fallback",
-)
+    by = index(results)
+    return [row(by, m, r, cfg.seeds, cfg.truck_share, PAPER_TABLE2.get((m, r))) for m, r in cfg.combos]
 
 
 def controller_version() -> dict[str, Any]:
@@ -190,23 +177,19 @@ def controller_version() -> dict[str, Any]:
     return out
 
 
-def _kinds(runs: list[dict[str, Any]]) -> dict[str, int]:
-    kinds: dict[str, int] = {}
-    for res in runs:
-        for c in res["collisions"]:
-            kinds[c.get("kind", "?")] = kinds.get(c.get("kind", "?"), 0) + 1
-    return kinds
-
-
 def table(results: list[dict[str, Any]], cfg: Config) -> dict[str, Any]:
     return {
         "format": FORMAT,
         "seeds": cfg.seeds,
         "duration_s": cfg.duration,
         "warmup_s": cfg.warmup,
-        "truck_share": TRUCK_SHARE,
+        "truck_share": cfg.truck_share,
+        "ssm_seeds": cfg.ssm_seeds,
+        "decel_limits": {k: float(v.decel) for k, v in DEFAULT.types.items()},
         "controller": controller_version(),
         "rows": rows(results, cfg),
+        "sensitivity": sensitivity(index(results), *cfg.sens_combo, cfg.sens_seeds, cfg.sens_shares),
+        "run_seconds": run_seconds(results),
         "paper": {"mainline_delay": [{"mainline": m, "ramp": r, "none": v[0], "preemptive": v[1],
                                       "improvement": v[2]} for (m, r), v in PAPER_TABLE2.items()],
                   "note": "Table 2 of the paper gives mainline delays only; ramp delays are not tabulated "
@@ -232,8 +215,36 @@ def _write_json(path: Path, obj: Any) -> None:
     path.write_text(json.dumps(_clean(obj), indent=1, allow_nan=False) + "\n", encoding="utf-8")
 
 
+def run_seconds(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Measured cost of the runs by kind (wall seconds: excluded from byte comparisons)."""
+    kinds: dict[str, list[float]] = {}
+    for res in results:
+        s = res["spec"]
+        kind = "floor" if s["ramp"] == 0 else s["strategy"] + ("+ssm" if s.get("ssm") else "")
+        kinds.setdefault(kind, []).append(float(res["wall_s"]))
+    out: dict[str, Any] = {
+        k: {"runs": len(v), "total_s": round(sum(v), 1), "mean_s": round(sum(v) / len(v), 2)}
+        for k, v in sorted(kinds.items())}
+    out["ssm_step_ratio"] = ssm_step_ratio(results)
+    return out
+
+
+def ssm_step_ratio(results: list[dict[str, Any]]) -> float | None:
+    """Mean over (combination, strategy, truck share) with runs both with and without the ssm
+    device of mean step time with / mean step time without; None if there is no such pair."""
+    acc: dict[tuple[Any, ...], dict[bool, list[float]]] = {}
+    for res in results:
+        s = res["spec"]
+        key = (s["mainline"], s["ramp"], s["strategy"], s["truck_share"])
+        acc.setdefault(key, {True: [], False: []})[bool(s.get("ssm"))].append(float(res["step_time_s"]))
+    ratios = [sum(d[True]) / len(d[True]) / (sum(d[False]) / len(d[False]))
+              for d in acc.values() if d[True] and d[False] and sum(d[False]) > 0]
+    return round(sum(ratios) / len(ratios), 2) if ratios else None
+
+
 def run(args: Any) -> int:
-    cfg = config(bool(getattr(args, "quick", False)), getattr(args, "seeds", None))
+    share = truck_share(getattr(args, "truck_share", None))
+    cfg = config(bool(getattr(args, "quick", False)), getattr(args, "seeds", None), share)
     load0 = round(os.getloadavg()[0], 2)
     version = controller_version()  # before the workers import strategies/
     t0 = time.perf_counter()
@@ -246,11 +257,10 @@ def run(args: Any) -> int:
     cfg.out.mkdir(parents=True, exist_ok=True)
     _write_json(cfg.out / "table2.json", doc)
     runs = [{k: v for k, v in r.items() if k not in ("trace", "speed_series")} for r in results]
-    runs.sort(key=lambda r: tuple(r["spec"][k] for k in ("mainline", "ramp", "seed", "strategy")))
+    order = ("mainline", "ramp", "truck_share", "seed", "strategy")
+    runs.sort(key=lambda r: tuple(r["spec"][k] for k in order))
     _write_json(cfg.out / "runs.json", runs)
-    old_path = cfg.out / "README.md"
-    old = old_path.read_text(encoding="utf-8") if old_path.is_file() else None
-    old_path.write_text(readme(doc, old, wall), encoding="utf-8")
+    (cfg.out / "README.md").write_text(readme(doc, wall), encoding="utf-8")
     figures(doc, results, cfg.out)
     bad = sum(row["collisions"]["preemptive"] for row in doc["rows"])
     if getattr(args, "json", False):
@@ -261,4 +271,5 @@ def run(args: Any) -> int:
     return 1 if bad else 0
 
 
-__all__ = ["FORMAT", "PAPER_TABLE2", "ci95", "config", "improvement", "run", "rows", "specs", "table"]
+__all__ = ["FORMAT", "PAPER_TABLE2", "TIMING_KEYS", "ci95", "config", "improvement", "run", "rows", "specs",
+           "table", "truck_share"]

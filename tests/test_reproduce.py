@@ -11,10 +11,13 @@ from typing import Any
 import pytest
 
 from scenarios import reproduce
+from scenarios.errors import InputError
 from scenarios.experiment import SHIELD_REASONS, crossing, free_flow_time, mean_delay, mean_speed, section
 from scenarios.reproduce import ci95, improvement
+from scenarios.reproduce_rows import split_merges
 from scenarios.reproduce_stats import both_readings, fieller95, ratio_ci95, ratio_improvement
-from scenarios.traffic import Demand, departures
+from scenarios.traffic import TRUCK_SHARE, Demand, departures
+from verify.cli import main
 
 # --- metrics on hand-computed numbers ------------------------------------------------------
 
@@ -121,6 +124,61 @@ def test_demand_deterministic_and_trucks_outer_only() -> None:
     assert 0.16 <= share <= 0.24
 
 
+# --- ``--truck-share`` and the runs of a reproduction ---------------------------------------
+
+
+@pytest.mark.parametrize("bad", ["0.7", "-0.1", "abc", "nan", "inf", ""])
+def test_truck_share_rejected_in_one_line(bad: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(InputError):
+        reproduce.truck_share(bad)
+    assert main(["reproduce", "--quick", "--truck-share", bad]) == 2
+    out = capsys.readouterr()
+    assert out.out == ""
+    lines = out.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mergeproof: error: --truck-share: ")
+    assert "[0, 0.5]" in lines[0]
+
+
+def test_truck_share_accepted() -> None:
+    assert reproduce.truck_share(None) == TRUCK_SHARE == 0.2
+    assert reproduce.truck_share("0") == 0.0 and reproduce.truck_share("0.5") == 0.5
+    assert reproduce.truck_share("0.35") == 0.35
+
+
+def _keys(specs: list[Any]) -> list[tuple[Any, ...]]:
+    return [(s.mainline, s.ramp, s.strategy, s.seed, s.truck_share) for s in specs]
+
+
+@pytest.mark.parametrize("share", [0.2, 0.3])
+def test_specs_main_floor_and_sensitivity(share: float) -> None:
+    cfg = reproduce.config(False, None, share)
+    todo = reproduce.specs(cfg)
+    keys = _keys(todo)
+    assert len(keys) == len(set(keys))  # every run once
+    for m_, r_ in cfg.combos:
+        for seed in range(cfg.seeds):
+            assert (m_, r_, "none", seed, share) in keys and (m_, r_, "preemptive", seed, share) in keys
+    floors = sorted(k for k in keys if k[1] == 0)
+    assert floors == sorted((m, 0, "none", s, share) for m in (1000, 1400, 1800) for s in range(cfg.seeds))
+    m, r = cfg.sens_combo
+    for f in cfg.sens_shares:
+        for seed in range(cfg.sens_seeds):
+            for st in ("none", "preemptive"):
+                assert (m, r, st, seed, f) in keys
+    extra = {f for f in cfg.sens_shares if f != share}
+    n_sens = len(extra) * cfg.sens_seeds * 2
+    assert len(keys) == 9 * 2 * cfg.seeds + 3 * cfg.seeds + n_sens
+    assert all(s.ssm == (s.seed < cfg.ssm_seeds and s.ramp > 0) for s in todo)
+    assert all((s.warmup, s.duration) == (300.0, 3600.0) for s in todo)
+    assert sum(s.trace for s in todo) == 4  # Fig. 9–12: two combinations × two strategies, seed 0
+
+
+def test_merges_split_by_path() -> None:
+    paths = {"gap.accept": 5, "cav.ramp_adjust": 3, "lc.direct/gap.ok": 2}
+    assert split_merges(paths) == {"cooperative": 5, "gap_accept": 5}
+    assert split_merges({}) == {"cooperative": 0, "gap_accept": 0}
+
+
 # --- ``--quick`` end to end ------------------------------------------------------------------
 
 
@@ -168,6 +226,8 @@ def test_quick_format_and_measurements(quick: tuple[int, dict[str, Any], Path]) 
         assert 0 <= k["adopted_out_of_domain"] <= min(k["adopted"], k["out_of_domain"])
     text = (out / "README.md").read_text(encoding="utf-8")
     assert "## The shield and the proofs' domain" in text
+    for stale in ("_gap_accept", "LC2013 (forced release)", "merged plan / gap / LC2013", "hand-written"):
+        assert stale not in text
     for row in doc["rows"]:
         k = row["control"]
         assert f"| {k['out_of_domain']} / {k['decisions']} |" in text
@@ -179,3 +239,44 @@ def test_quick_no_collision_under_preemptive(quick: tuple[int, dict[str, Any], P
     rc, doc, _ = quick
     assert sum(row["collisions"]["preemptive"] for row in doc["rows"]) == 0
     assert rc == 0
+
+
+@pytest.mark.sumo
+def test_quick_new_fields(quick: tuple[int, dict[str, Any], Path]) -> None:
+    """Eq (36) both ways, the floor, total delay, braking, conflicts, merges and sensitivity."""
+    _, doc, out = quick
+    assert doc["ssm_seeds"] == 1 and set(doc["decel_limits"]) == {"CAV", "CAT"}
+    text = (out / "README.md").read_text(encoding="utf-8")
+    for row in doc["rows"]:
+        for key in ("mainline_delay", "ramp_delay", "mainline_speed", "throughput"):
+            imp = row[key]["improvement"]
+            assert set(imp) == {"per_seed_mean", "per_seed_ci95", "ratio_of_means", "ratio_ci95"}
+            if imp["per_seed_mean"] is not None:  # one seed: both readings are the same rate
+                assert imp["ratio_of_means"] == pytest.approx(imp["per_seed_mean"], abs=0.01)
+        # The floor has the same mainline vehicles and no ramp: a ramp can only add mainline delay.
+        f = row["floor"]
+        assert f["seeds"] == 1 and f["mainline_delay"] is not None
+        assert f["mainline_delay"] <= row["mainline_delay"]["none"] + 0.05
+        assert f"| {row['mainline']} | {row['ramp']} | {f['mainline_delay']:.2f} |" in text
+        for st in ("none", "preemptive"):
+            t = row["total_delay"][st]
+            assert t["main"]["measured"] == row["measured_vehicles"][st]["main"]
+            assert t["main"]["delay"] == pytest.approx(row["mainline_delay"][st], abs=2e-3)
+            unserved = t["main"]["unserved"] + t["ramp"]["unserved"]
+            assert unserved <= row["insertion_backlog"][st]["pending_end"]
+            h = row["hard_braking"][st]
+            assert h["controlled"] + h["other"] == row["emergency_braking"][st]
+            c = row["ssm_conflicts"][st]
+            assert c["seeds"] == 1 and c["conflicts"] == c["controlled"] + c["other"]
+        assert sum(row["merges"].values()) == row["control"]["merged_plan"]  # every merge by its path
+    sens = doc["sensitivity"]
+    assert [s["truck_share"] for s in sens] == [0.0, 0.2, 0.4]
+    (mid,) = [r for r in doc["rows"] if (r["mainline"], r["ramp"]) == (1400, 500)]
+    # The 0.2 row reuses the main table's runs (seed 0 here).
+    assert sens[1]["mainline_delay"]["none"] == mid["mainline_delay"]["none"]
+    assert sens[1]["merges"] == mid["merges"]
+    assert sens[0]["mainline_delay"]["none"] != sens[2]["mainline_delay"]["none"]  # other vehicles
+    for title in ("## Truck-share sensitivity", "## Total delay", "## Merges by case path", "## Safety"):
+        assert title in text
+    lo = min(p["preemptive"] for p in doc["paper"]["mainline_delay"])
+    assert f"({lo:.2f}–" in text  # the paper's preemptive delays set against the floor

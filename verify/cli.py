@@ -244,6 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quick", action="store_true", help="a short run for a smoke test")
     p.add_argument("--seeds", type=_positive_int, metavar="K", help="number of random seeds per combination")
+    # Checked by the verb (scenarios.reproduce.truck_share): one line naming the option and its rule.
+    p.add_argument("--truck-share", metavar="F", default=None,
+                   help="share of trucks (CAT) in the demand, in [0, 0.5] (default 0.2)")
     _add_json(p)
     p.set_defaults(handler=_dispatch("scenarios.reproduce"))
     return parser
