@@ -6,10 +6,16 @@ with ramp flow 0 at each mainline flow, the same K seeds) and the truck-share se
 the runs it shares with the main table are not repeated), spread over ≤ 2 spawned
 processes (libsumo runs one simulation per process).  SUMO's ssm device equips every
 vehicle in the first ``ssm_seeds`` seeds of the main table and of the sensitivity runs
-(``scenarios.experiment.ssm``; it costs ≈ 0.8× SUMO's own stepping time).  Writes
+(``scenarios.experiment.ssm``).  Writes
 ``table2.json`` (``mergeproof.table2/1``), ``README.md`` and the figures to
 ``reports/paper/`` (full run) or ``reports/paper-quick/`` (``--quick``, which never touches
 the full results).
+
+Cost (full run, 2 workers; measured per run at --quick settings and scaled): the floors add
+≈ 70 s, the sensitivity (3 seeds, 2 extra shares) ≈ 80 s plus 4 preemptive runs at the
+controller's cost, and the ssm device ≈ 2× SUMO's stepping time in each run that carries it,
+≈ 90 s per seed of the main table.  Hence ``ssm_seeds`` = 1 and ``sens_seeds`` = 3 (the
+fewest that give a t-interval) for the full run; raise them in ``config`` when time allows.
 
 Improvement rates: Eq (36) in both readings, per-seed mean with its t-interval and ratio
 of the means with Fieller's interval (``scenarios.reproduce_stats``); aggregation in
@@ -65,7 +71,7 @@ class Config:
     out: Path
     truck_share: float = TRUCK_SHARE
     sens_seeds: int = 3  # seeds of each sensitivity row
-    ssm_seeds: int = 2  # seeds of the main table (and sensitivity) that carry the ssm device
+    ssm_seeds: int = 1  # seeds of the main table (and sensitivity) that carry the ssm device
     sens_combo: tuple[int, int] = SENSITIVITY_COMBO
     sens_shares: tuple[float, ...] = SENSITIVITY_SHARES
 
@@ -90,7 +96,7 @@ def config(quick: bool, seeds: int | None, share: float = TRUCK_SHARE) -> Config
         k = seeds or 1
         return Config(k, 120.0, 300.0, combos, QUICK_DIR, share, min(k, 1), min(k, 1))
     k = seeds or 5
-    return Config(k, 300.0, 3600.0, combos, FULL_DIR, share, min(k, 3), min(k, 2))
+    return Config(k, 300.0, 3600.0, combos, FULL_DIR, share, min(k, 3), min(k, 1))
 
 
 # --- running -------------------------------------------------------------------------------

@@ -120,9 +120,11 @@ def findings(doc: dict[str, Any]) -> list[str]:
         verdict = ("all lie below this floor" if len(below) == len(known) else
                    f"lie below this floor in {len(below)} of {len(known)} rows ({_combos(below)})" if below
                    else "lie at or above this floor")
+        ours = [r for r in rows if _below(r["mainline_delay"]["preemptive"], floors.get(r["mainline"]))]
         out.append(f"- **Floor.** With no ramp at all, IDM traffic on this network loses {fl} veh/h/lane"
                    f" (mainline delay of `none`, ramp flow 0). The paper's preemptive mainline delays"
-                   f" ({fmt(min(ps))}–{fmt(max(ps))} s) {verdict}.")
+                   f" ({fmt(min(ps))}–{fmt(max(ps))} s) {verdict}. Our preemptive mainline delay lies"
+                   f" below the floor at {_combos(ours)}.")
     diff = [(r, r["mainline_delay"]["improvement"]) for r in rows]
     far = [(r, i) for r, i in diff if i["per_seed_mean"] is not None and i["ratio_of_means"] is not None
            and abs(i["per_seed_mean"] - i["ratio_of_means"]) >= 10.0]
@@ -132,12 +134,16 @@ def findings(doc: dict[str, Any]) -> list[str]:
                        f"{r['mainline']}/{r['ramp']} ({both(i)} %)" for r, i in far) + ".")
     for name, label in (("mainline_delay", "Mainline delay"), ("ramp_delay", "Ramp delay")):
         if not any(r[name]["improvement"]["ratio_ci95"] for r in rows):
-            out.append(f"- **{label}.** No interval (one seed, or unbounded): no claim beyond noise.")
+            out.append(f"- **{label}.** No ratio-of-means interval (one seed, or unbounded): the point values"
+                       " above carry no claim beyond noise.")
             continue
         worse = [r for r in rows if _beyond(r[name]["improvement"]["ratio_ci95"], -1)]
         better = [r for r in rows if _beyond(r[name]["improvement"]["ratio_ci95"], +1)]
+        if not worse and not better:
+            out.append(f"- **{label}.** The ratio-of-means interval contains 0 in every combination.")
+            continue
         out.append(f"- **{label}.** Preemptive is better than none beyond the ratio-of-means interval at"
-                   f" {_combos(better)} and worse at {_combos(worse)}.")
+                   f" {_combos(better)}, worse at {_combos(worse)}; elsewhere the interval contains 0.")
     hb = sum(r["hard_braking"]["preemptive"]["controlled"] for r in rows)
     hb_none = sum(r["hard_braking"]["none"]["controlled"] for r in rows)
     col = sum(r["collisions"]["preemptive"] for r in rows)
@@ -150,6 +156,10 @@ def findings(doc: dict[str, Any]) -> list[str]:
         out.append(f"- **Merges.** {coop + gap} merges under preemptive, {coop} on proved cooperative paths"
                    f" and {gap} by proved gap acceptance ({fmt(100.0 * gap / (coop + gap), 1)} %).")
     return out
+
+
+def _below(x: float | None, floor: float | None) -> bool:
+    return x is not None and floor is not None and x < floor
 
 
 def _combos(rows: list[dict[str, Any]]) -> str:

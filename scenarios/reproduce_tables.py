@@ -128,7 +128,8 @@ def sensitivity_table(doc: dict[str, Any]) -> list[str]:
     lines = ["", f"## Truck-share sensitivity ({s0['mainline']}/{s0['ramp']}, {seeds_text(s0['seeds'])})", "",
              f"Both strategies at truck shares {', '.join(str(s['truck_share']) for s in sens)}, on"
              f" {seeds_text(s0['seeds'])} of the main table{fewer}; the row at the main table's share"
-             " reuses its runs. Cells: none → preemptive (I % per seed / ratio of means).", "",
+             " reuses its runs. Cells: none → preemptive (I % per seed / ratio of means); conflicts over"
+             f" {seeds_text(min(doc.get('ssm_seeds', 0), s0['seeds']))}.", "",
              "| truck share | mainline delay (s) | ramp delay (s) | throughput (veh/h) |"
              " total delay mainline / ramp, ≥ all (none → pre, s) | hard braking controlled (none / pre) |"
              " TTC < 1.5 s conflicts (none / pre) | merges cooperative / gap acceptance |",
