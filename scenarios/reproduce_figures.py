@@ -11,6 +11,8 @@ FIG_COMBOS = ((1000, 600), (1400, 600))
 
 
 def figures(doc: dict[str, Any], results: list[dict[str, Any]], out: Path) -> None:
+    """Fig. 9–12 (seed 0 trajectories of ``FIG_COMBOS``), Fig. 13 (mainline speed per 30 s bin)
+    and Fig. 14 (mainline delay per combination: floor, ours, the paper's) into ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -10,6 +10,7 @@ merges, unserved vehicles) are summed over the seeds; means of means are over se
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 from scenarios.reproduce_stats import both_readings, ci95, mean, sum_counts
@@ -144,7 +145,9 @@ def floor(by: dict[Key, dict[str, Any]], m: int, seeds: int, share: float) -> di
             "mainline_timeLoss": rnd(mean([get(r, "main_timeLoss") for r in runs])), "seeds": len(runs)}
 
 
-def per_strategy(pairs: list[tuple[dict[str, Any], dict[str, Any]]], f: Any) -> dict[str, Any]:
+def per_strategy(pairs: list[tuple[dict[str, Any], dict[str, Any]]],
+                 f: Callable[[list[dict[str, Any]]], Any]) -> dict[str, Any]:
+    """``f`` over each strategy's runs of ``pairs``."""
     return {st: f([p[i] for p in pairs]) for i, st in enumerate(STRATS)}
 
 

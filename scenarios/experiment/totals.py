@@ -20,6 +20,7 @@ origin (mainline / ramp):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,7 +49,7 @@ def _still_in(d: Outcome, vid: str, o: str) -> float:
     return max(0.0, d.t_stop - d.t_in[vid] - d.t_min[o]) if vid in d.t_in else 0.0
 
 
-def total_delay(d: Outcome, origin_of: Any) -> dict[str, dict[str, Any]]:
+def total_delay(d: Outcome, origin_of: Callable[[str], str]) -> dict[str, dict[str, Any]]:
     """The module docstring's figures per origin (``origin_of(vid)`` → "main" / "ramp")."""
     out: dict[str, dict[str, Any]] = {}
     for o in ORIGINS:
