@@ -14,8 +14,8 @@ the full results).
 Cost (full run, 2 workers; measured per run at --quick settings and scaled): the floors add
 ≈ 70 s, the sensitivity (3 seeds, 2 extra shares) ≈ 80 s plus 4 preemptive runs at the
 controller's cost, and the ssm device ≈ 2× SUMO's stepping time in each run that carries it,
-≈ 90 s per seed of the main table.  Hence ``ssm_seeds`` = 1 and ``sens_seeds`` = 3 (the
-fewest that give a t-interval) for the full run; raise them in ``config`` when time allows.
+≈ 90 s per seed of the main table.  Hence ``ssm_seeds`` = 1 and ``sens_seeds`` = 1 for the
+full run (3 seeds of 900 s measured: ``config``); raise them when time allows.
 
 Improvement rates: Eq (36) in both readings, per-seed mean with its t-interval and ratio
 of the means with Fieller's interval (``scenarios.reproduce_stats``); aggregation in
@@ -95,8 +95,11 @@ def config(quick: bool, seeds: int | None, share: float = TRUCK_SHARE) -> Config
     if quick:
         k = seeds or 1
         return Config(k, 120.0, 300.0, combos, QUICK_DIR, share, min(k, 1), min(k, 1))
-    k = seeds or 5
-    return Config(k, 300.0, 3600.0, combos, FULL_DIR, share, min(k, 3), min(k, 1))
+    # 15 min measured, not the hour of earlier runs (the paper fixes no duration): with
+    # every waiting ramp vehicle decided every second, the controlled heavy-flow runs
+    # cost about 0.15 s of wall time per simulated second (benchmarks/reproduce.py).
+    k = seeds or 3
+    return Config(k, 300.0, 900.0, combos, FULL_DIR, share, min(k, 1), min(k, 1))
 
 
 # --- running -------------------------------------------------------------------------------

@@ -96,7 +96,7 @@ def ssm(runs: list[dict[str, Any]]) -> dict[str, Any] | None:
 def merge_control(ctl: list[dict[str, Any]]) -> dict[str, Any]:
     """The ``control`` blocks of the seeds, whatever counters they carry: integers summed,
     floats (``max_divergence_m``) maxed, count maps merged (``shield`` in its own order,
-    ``candidate_rank`` by rank, ``fail_reasons`` by count, the others by key)."""
+    ``fail_reasons`` by count, the others by key)."""
     out: dict[str, Any] = {}
     for c in ctl:
         for k, v in c.items():
@@ -113,9 +113,7 @@ def merge_control(ctl: list[dict[str, Any]]) -> dict[str, Any]:
     for k, v in out.items():
         if not isinstance(v, dict) or k == "shield":
             continue
-        if k == "candidate_rank":
-            out[k] = {kk: v[kk] for kk in sorted(v, key=int)}
-        elif k == "fail_reasons":
+        if k == "fail_reasons":
             out[k] = sum_counts([v])
         else:
             out[k] = dict(sorted(v.items()))
