@@ -21,7 +21,7 @@ from strategies.arith import FLOAT, ExactArith, Interval
 from strategies.cases import Ctx, plan_for
 from strategies.controllers import fallback, plan
 from strategies.params import DEFAULT as P
-from strategies.safety import failing, traffic_conditions
+from strategies.safety import failing, floor_waived, traffic_conditions
 from strategies.shield import room_spacing
 from strategies.state import MergeState, Vehicle, candidates, neighbourhood, ramp_arrival
 
@@ -36,7 +36,7 @@ PATHS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "catcat-ramp-adjust-follow-decel": (("catcat.ramp_adjust", "ramp.follow_decel"), ("catcat.ramp_adjust",)),
     "cav-ramp-adjust": (("cav.ramp_adjust",), ("cav.ramp_adjust",)),
     "cav-ramp-adjust-follow-decel": (("cav.ramp_adjust", "ramp.follow_decel"), ("cav.ramp_adjust",)),
-    "fallback": (("fallback",), (LC, NL)),
+    "fallback": (("fallback",), ("ramp.adjust",)),
     "gap-accept": (("gap.accept",), (LC, NL)),
     "lc-direct-gap-both": ((LC, "gap.both"), (LC, "gap.follow_decel")),
     "lc-direct-gap-follow-decel": ((LC, "gap.follow_decel"), (LC, OK)),
@@ -216,8 +216,20 @@ def test_a_waiting_ramp_vehicle_can_still_merge() -> None:
         pl = plan(MergeState(R, (), ()), "reference", P, EX)
         assert pl.path == ("gap.accept",) and pl.v_merge.lo == pl.v_merge.hi == P.v_min
         assert pl.merge_x.hi + P.v_min * P.step + P.v_min ** 2 / (2 * P.types[vtype].decel) <= P.L_b
+        # Past that point Eq (15)'s v_min is out of reach (Ref-17): R restarts below v_min,
+        # still able to stop before L_b after a refused entry; at the very end it cannot.
         late = Vehicle("R", vtype, "ramp", wait_at(P, vtype) + P.fallback_stop + 1, F(0))
-        assert plan(MergeState(late, (), ()), "reference", P, EX).path == ("fallback",)
+        assert floor_waived(EX, P, vtype, late.x, late.v)
+        pl = plan(MergeState(late, (), ()), "reference", P, EX)
+        assert pl.path == ("gap.accept",) and EX.lt(pl.v_merge, EX.num(P.v_min))
+        b = P.types[vtype].decel
+        assert EX.le(pl.merge_x + pl.v_merge * EX.num(P.step) + pl.v_merge * pl.v_merge * EX.num(1 / (2 * b)),
+                     EX.num(P.L_b))
+        crawl = plan(MergeState(Vehicle("R", vtype, "ramp", P.L_b - 1, F(0)), (), ()), "reference", P, EX)
+        assert crawl.path == ("gap.accept",) and EX.lt(crawl.v_merge, EX.num(2))  # creeps in at the end
+        end = Vehicle("R", vtype, "ramp", P.L_b - P.plan_margin / 2, F(0))  # no room left to merge
+        assert plan(MergeState(end, (), ()), "reference", P, EX).path == ("fallback",)
+        assert not floor_waived(EX, P, vtype, wait_at(P, vtype), F(0))
 
 
 def test_fallback_too_close_brakes_at_maximum() -> None:

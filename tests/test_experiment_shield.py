@@ -120,7 +120,7 @@ def test_a_braking_answer_brakes_and_hands_the_plan_back(gap: float, reason: str
     plan = Plan("reference", ("test",), True, (
         VehiclePlan("f", "CAV", "outer", Trajectory(x_f, 25.0, ((0.0, 0.0),))),
         VehiclePlan("g", "CAV", "outer", Trajectory(x_f - 40.0, 25.0, ((0.0, 0.0),)))))
-    ctl.adopt(api, plan, "f", 0.0, 0, set())
+    ctl.adopt(api, plan, "f", 0.0, 0, 1.0)
     ctl.rows = lanes(res, ctl.lane_map)
     ctl.before_step(api, 1, res)
     assert ctl.stats.shield[reason] == 1 and ctl.stats.handed_back == 1
@@ -149,7 +149,7 @@ def test_a_plan_that_traffic_leaves_alone_is_not_touched() -> None:
     res = {"f": {LANE: "merge_1", POS: 50.0, SPEED: 25.0}, "l": {LANE: "merge_1", POS: 90.0, SPEED: 25.0}}
     f = VehiclePlan("f", "CAV", "outer", Trajectory(50.0, 25.0, ((0.0, 0.0),)))
     plan = Plan("reference", ("test",), True, (f,))
-    ctl.adopt(api, plan, "f", 0.0, 0, set())
+    ctl.adopt(api, plan, "f", 0.0, 0, 1.0)
     ctl.rows = lanes(res, ctl.lane_map)
     ctl.before_step(api, 1, res)
     assert sum(ctl.stats.shield.values()) == 0 and ctl.owner

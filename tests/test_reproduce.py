@@ -169,7 +169,7 @@ def test_specs_main_floor_and_sensitivity(share: float) -> None:
     n_sens = len(extra) * cfg.sens_seeds * 2
     assert len(keys) == 9 * 2 * cfg.seeds + 3 * cfg.seeds + n_sens
     assert all(s.ssm == (s.seed < cfg.ssm_seeds and s.ramp > 0) for s in todo)
-    assert all((s.warmup, s.duration) == (300.0, 3600.0) for s in todo)
+    assert all((s.warmup, s.duration) == (cfg.warmup, cfg.duration) == (300.0, 900.0) for s in todo)
     assert sum(s.trace for s in todo) == 4  # Fig. 9–12: two combinations × two strategies, seed 0
 
 
