@@ -4,7 +4,7 @@ determinism.
 
 ``COVER`` is the fewest shapes of ``verify.core.domain.shapes()`` whose paths take every
 case id ``reference`` has and the obligation ``gap.lane_change``; the proof over all
-81 shapes and the mutation score are the ``slow`` tests at the end.
+99 shapes and the mutation score are the ``slow`` tests at the end.
 """
 
 from __future__ import annotations
@@ -329,10 +329,10 @@ def test_corners_prefer_states_that_plan_hands_to_p() -> None:
 
 @pytest.mark.slow
 def test_reference_proved_on_every_shape() -> None:
-    """The whole proof: every obligation of every path of all 81 shapes is ``proved``,
+    """The whole proof: every obligation of every path of all 99 shapes is ``proved``,
     every case id reference has is taken and has a witness (about 2 min on 2 cores)."""
     report, results = prove("reference", workers=2)
-    assert len(results) == len(shapes()) == 81
+    assert len(results) == len(shapes()) == 99
     s = report["summary"]
     assert s["unknown"] == 0 and s["counterexample"] == 0 and s["proved"] == len(report["obligations"])
     vac = {e["path"][0] for e in report["obligations"] if e["id"] == "vacuity" and e["status"] == "proved"}
