@@ -142,8 +142,10 @@ def findings(doc: dict[str, Any]) -> list[str]:
         if not worse and not better:
             out.append(f"- **{label}.** The ratio-of-means interval contains 0 in every combination.")
             continue
+        none_ci = [r for r in rows if not r[name]["improvement"]["ratio_ci95"]]
+        tail = f"; no interval (unbounded with these seeds) at {_combos(none_ci)}" if none_ci else ""
         out.append(f"- **{label}.** Preemptive is better than none beyond the ratio-of-means interval at"
-                   f" {_combos(better)}, worse at {_combos(worse)}; elsewhere the interval contains 0.")
+                   f" {_combos(better)}, worse at {_combos(worse)}{tail}; elsewhere the interval contains 0.")
     hb = sum(r["hard_braking"]["preemptive"]["controlled"] for r in rows)
     hb_none = sum(r["hard_braking"]["none"]["controlled"] for r in rows)
     col = sum(r["collisions"]["preemptive"] for r in rows)
