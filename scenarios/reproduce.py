@@ -97,7 +97,8 @@ def config(quick: bool, seeds: int | None, share: float = TRUCK_SHARE) -> Config
         return Config(k, 120.0, 300.0, combos, QUICK_DIR, share, min(k, 1), min(k, 1))
     # 15 min measured, not the hour of earlier runs (the paper fixes no duration): with
     # every waiting ramp vehicle decided every second, the controlled heavy-flow runs
-    # cost about 0.15 s of wall time per simulated second (benchmarks/reproduce.py).
+    # cost about 0.2 s of wall time per simulated second (the full run of a71cd4c: 271 s per
+    # preemptive run of 1200 s, 3.8 s uncontrolled; benchmarks/reproduce.py).
     k = seeds or 3
     return Config(k, 300.0, 900.0, combos, FULL_DIR, share, min(k, 1), min(k, 1))
 

@@ -26,7 +26,10 @@ def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, r
         if x_R < CONTROL_X or R in ctl.owner or R in ctl.braking:
             continue
         if x_R < 0.0 and res[R][SPEED] <= 0.0:
-            continue  # at rest short of the lane no case plans R (Ref-15): it stays on fallback
+            # At rest short of the lane no case plans R (Ref-15): plan() would answer
+            # fallback, so R follows it without being asked (not IDM's own driving).
+            ctl.waiting.add(R)
+            continue
         if t + 1e-9 >= ctl.next_ask.get(R, -math.inf):
             # Asked again on the next whole period, so that the waiting vehicles share
             # rounds (one look at the mainline's domain per round, ``decide.round_of``).
