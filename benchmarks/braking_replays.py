@@ -21,11 +21,11 @@ from collections import Counter
 
 
 def scenarios(n: int, seed: int) -> list:
-    from scenarios.errors import InputError
-    from scenarios.scenario import validate
-    from strategies.domain import in_domain
-    from strategies.params import DEFAULT as P
-    from verify.agreement import random_state
+    from mergeproof.scenarios.errors import InputError
+    from mergeproof.scenarios.scenario import validate
+    from mergeproof.strategies.domain import in_domain
+    from mergeproof.strategies.params import DEFAULT as P
+    from mergeproof.verify.agreement import random_state
 
     rng, out = random.Random(seed), []
     while len(out) < n:
@@ -51,7 +51,7 @@ def scenarios(n: int, seed: int) -> list:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from scenarios.replay import Replayer
+    from mergeproof.scenarios.replay import Replayer
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=60)

@@ -40,7 +40,7 @@ def verifier(todo: list) -> list[tuple[object, bool]]:
 
 def controller(todo: list, timeout_ms: int) -> list[tuple[object, object]]:
     """Prove reference with each controller mutant applied on its shapes."""
-    from verify.mutants import run
+    from mergeproof.verify.mutants import run
 
     rows = []
     for m in todo:
@@ -55,7 +55,7 @@ def controller(todo: list, timeout_ms: int) -> list[tuple[object, object]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from verify.mutants import CONTROLLER, VERIFIER
+    from mergeproof.verify.mutants import CONTROLLER, VERIFIER
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="*", help="mutants to run (default: all)")

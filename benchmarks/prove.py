@@ -32,8 +32,8 @@ def parse_shapes(spec: str | None, n: int) -> list[int]:
 
 
 def reference(idx: list[int], workers: int) -> None:
-    from verify.core.domain import shapes
-    from verify.prove import prove
+    from mergeproof.verify.core.domain import shapes
+    from mergeproof.verify.prove import prove
 
     all_shapes = shapes()
     t0 = time.perf_counter()
@@ -63,8 +63,8 @@ def paper(idx: list[int]) -> None:
     included) to that shape's first confirmed counterexample, the quickest shape
     counted — what a user waits who searches the shape that shows the defect — and,
     beside it, the time from the start of the whole run (shapes in order)."""
-    from verify.core.domain import shapes
-    from verify.core.engine import discharge, fresh_context
+    from mergeproof.verify.core.domain import shapes
+    from mergeproof.verify.core.engine import discharge, fresh_context
 
     all_shapes = shapes()
     first: dict[tuple[str, tuple[str, ...]], tuple[float, int, float]] = {}
@@ -91,7 +91,7 @@ def paper(idx: list[int]) -> None:
 
 
 def agreement(n: int, workers: int) -> None:
-    from verify.agreement import measure
+    from mergeproof.verify.agreement import measure
 
     t0 = time.perf_counter()
     d = measure(n, 0, workers).describe()
@@ -102,7 +102,7 @@ def agreement(n: int, workers: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from verify.core.domain import shapes
+    from mergeproof.verify.core.domain import shapes
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shapes", help="indices, e.g. 0-8,12 (default: all)")

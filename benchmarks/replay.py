@@ -15,9 +15,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from scenarios.network import build_network, geometry
-from scenarios.replay import Replayer, routes_xml, sumo_options
-from scenarios.scenario import Scenario, load, validate
+from mergeproof.scenarios.network import build_network, geometry
+from mergeproof.scenarios.replay import Replayer, routes_xml, sumo_options
+from mergeproof.scenarios.scenario import Scenario, load, validate
 
 CORPUS = Path(__file__).resolve().parent.parent / "scenarios" / "corpus"
 HORIZON = 40.0

@@ -27,8 +27,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from scenarios import reproduce
-from scenarios.experiment import RunSpec, run
+from mergeproof.scenarios import reproduce
+from mergeproof.scenarios.experiment import RunSpec, run
 
 
 def ratio(mainline: int, ramp: int, warmup: float, duration: float) -> dict[str, float]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from scenarios.errors import InputError
+from mergeproof.scenarios.errors import InputError
 
 
 def collect(paths: list[str]) -> list[str]:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
-from strategies.params import DEFAULT, Params
+from mergeproof.strategies.params import DEFAULT, Params
 
 NET_FILE = "merge.net.xml"
 NETCONVERT_OPTIONS = (

@@ -16,9 +16,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from scenarios.replay_result import FORMAT
-from scenarios.replay_run import CONTROLLERS, Observer, check_controller, merge_state, run_scenario
-from scenarios.replay_sumo import (
+from mergeproof.scenarios.replay_result import FORMAT
+from mergeproof.scenarios.replay_run import CONTROLLERS, Observer, check_controller, merge_state, run_scenario
+from mergeproof.scenarios.replay_sumo import (
     LC_MODE_DEFAULT,
     LC_MODE_PLAN,
     SPEED_MODE_DEFAULT,
@@ -27,9 +27,9 @@ from scenarios.replay_sumo import (
     routes_xml,
     sumo_options,
 )
-from scenarios.replay_tracks import Track, complete_lane_change, tracks
-from scenarios.scenario import Scenario
-from strategies.plan import Plan
+from mergeproof.scenarios.replay_tracks import Track, complete_lane_change, tracks
+from mergeproof.scenarios.scenario import Scenario
+from mergeproof.strategies.plan import Plan
 
 ProgressFn = Callable[[int, int, str, dict[str, Any]], None]
 
@@ -62,8 +62,8 @@ def replay_files(
     """Replay every scenario file under ``paths``.  All files are loaded and validated
     first, so an ``InputError`` comes before anything is simulated.  Each result also
     carries ``source`` (the file) and ``expect`` (its expected verdict or None)."""
-    from scenarios.files import collect
-    from scenarios.scenario import load
+    from mergeproof.scenarios.files import collect
+    from mergeproof.scenarios.scenario import load
 
     check_controller(controller)
     files = collect(paths)

@@ -6,9 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from scenarios.network import Geometry
-from scenarios.replay_sumo import LANE, POS, SPEED, Results
-from scenarios.replay_tracks import Track
+from mergeproof.scenarios.network import Geometry
+from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED, Results
+from mergeproof.scenarios.replay_tracks import Track
 
 #: Per logical lane (ramp, outer, inner): (x, id) of every vehicle in it, sorted by x
 #: once ``Metrics.measure`` has seen two or more vehicles in the lane.

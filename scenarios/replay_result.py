@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from scenarios.replay_metrics import Metrics, rounded
-from scenarios.scenario import Scenario
+from mergeproof.scenarios.replay_metrics import Metrics, rounded
+from mergeproof.scenarios.scenario import Scenario
 
 FORMAT = "mergeproof.replay/1"
 DIVERGENCE_LIMIT = 0.05  # m, SPEC §5 verdict "diverged"

@@ -14,12 +14,12 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from scenarios.network import Geometry, build_network, float_at_most, geometry
-from scenarios.replay_metrics import Metrics, rounded
-from scenarios.replay_result import result
-from scenarios.replay_script import Scripts
-from scenarios.replay_shield import Shield
-from scenarios.replay_sumo import (
+from mergeproof.scenarios.network import Geometry, build_network, float_at_most, geometry
+from mergeproof.scenarios.replay_metrics import Metrics, rounded
+from mergeproof.scenarios.replay_result import result
+from mergeproof.scenarios.replay_script import Scripts
+from mergeproof.scenarios.replay_shield import Shield
+from mergeproof.scenarios.replay_sumo import (
     LANE,
     LC_MODE_DEFAULT,
     LC_MODE_PLAN,
@@ -34,13 +34,13 @@ from scenarios.replay_sumo import (
     routes_xml,
     sumo_options,
 )
-from scenarios.replay_tracks import EPS_T, Track, complete_lane_change, tracks
-from scenarios.scenario import Scenario
-from strategies.arith import FLOAT
-from strategies.domain import in_domain
-from strategies.params import Params
-from strategies.plan import LANES, Plan
-from strategies.state import MergeState, Vehicle
+from mergeproof.scenarios.replay_tracks import EPS_T, Track, complete_lane_change, tracks
+from mergeproof.scenarios.scenario import Scenario
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.domain import in_domain
+from mergeproof.strategies.params import Params
+from mergeproof.strategies.plan import LANES, Plan
+from mergeproof.strategies.state import MergeState, Vehicle
 
 CONTROLLERS = ("paper", "reference", "none")
 REPLAN_PERIOD = 1.0  # s between re-plans while the controller answers "fallback"
@@ -63,8 +63,8 @@ def merge_state(
 def decide(state: MergeState, controller: str, P: Params) -> Plan:
     """The controller's decision for ``state.R``: the zone coordinator
     (``strategies.zone.coordinate``, as in the experiment) with R the one ramp vehicle."""
-    from strategies.arith import Undefined
-    from strategies.zone import Zone, coordinate
+    from mergeproof.strategies.arith import Undefined
+    from mergeproof.strategies.zone import Zone, coordinate
 
     try:
         zone = Zone((state.R,), state.outer, state.inner, state.committed, state.fixed)

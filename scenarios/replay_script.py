@@ -16,8 +16,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from scenarios.network import Geometry
-from scenarios.replay_sumo import (
+from mergeproof.scenarios.network import Geometry
+from mergeproof.scenarios.replay_sumo import (
     LANE,
     LC_MODE_DEFAULT,
     LC_MODE_PLAN,
@@ -27,9 +27,9 @@ from scenarios.replay_sumo import (
     SPEED_MODE_PLAN,
     Results,
 )
-from scenarios.replay_tracks import EPS_T
-from scenarios.scenario import Scenario
-from strategies.plan import LANES
+from mergeproof.scenarios.replay_tracks import EPS_T
+from mergeproof.scenarios.scenario import Scenario
+from mergeproof.strategies.plan import LANES
 
 MAINLINE = ("outer", "inner")
 

@@ -22,12 +22,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from scenarios.replay_metrics import Rows, rounded
-from scenarios.replay_sumo import SPEED, Results
-from scenarios.replay_tracks import Track
-from strategies.arith import FLOAT
-from strategies.params import Params
-from strategies.shield import command_lane, inv, release_ok, safe_step, step_state
+from mergeproof.scenarios.replay_metrics import Rows, rounded
+from mergeproof.scenarios.replay_sumo import SPEED, Results
+from mergeproof.scenarios.replay_tracks import Track
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.params import Params
+from mergeproof.strategies.shield import command_lane, inv, release_ok, safe_step, step_state
 
 #: Why the shield intervened (SPEC §5 ``shield[].reason``):
 #: ``monitor`` — a planned vehicle's command fails Safe_ρ, every pair in Inv: it brakes

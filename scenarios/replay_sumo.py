@@ -9,9 +9,9 @@ from pathlib import Path
 from typing import Any, Self
 from xml.sax.saxutils import quoteattr
 
-from scenarios.network import Geometry, float_at_most
-from scenarios.scenario import Scenario
-from strategies.params import Params
+from mergeproof.scenarios.network import Geometry, float_at_most
+from mergeproof.scenarios.scenario import Scenario
+from mergeproof.strategies.params import Params
 
 SEED = 42
 # Emergency decelerations (m/s²): Table 1 gives only the comfort decel.  SUMO's vClass

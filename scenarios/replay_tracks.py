@@ -7,10 +7,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from scenarios.network import Geometry
-from scenarios.replay_sumo import LANE, POS
-from strategies.arith import FLOAT
-from strategies.plan import LANES, Plan
+from mergeproof.scenarios.network import Geometry
+from mergeproof.scenarios.replay_sumo import LANE, POS
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.plan import LANES, Plan
 
 EPS_T = 1e-9
 NEVER = 1 << 62  # a step index no run reaches

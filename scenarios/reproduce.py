@@ -34,15 +34,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from scenarios.errors import InputError
-from scenarios.experiment import RunSpec
-from scenarios.experiment import run as run_one
-from scenarios.reproduce_figures import FIG_COMBOS, figures
-from scenarios.reproduce_report import readme
-from scenarios.reproduce_rows import index, row, sensitivity
-from scenarios.reproduce_stats import ci95, improvement
-from scenarios.traffic import MAINLINE_FLOWS, RAMP_FLOWS, TRUCK_SHARE
-from strategies.params import DEFAULT
+from mergeproof.scenarios.errors import InputError
+from mergeproof.scenarios.experiment import RunSpec
+from mergeproof.scenarios.experiment import run as run_one
+from mergeproof.scenarios.reproduce_figures import FIG_COMBOS, figures
+from mergeproof.scenarios.reproduce_report import readme
+from mergeproof.scenarios.reproduce_rows import index, row, sensitivity
+from mergeproof.scenarios.reproduce_stats import ci95, improvement
+from mergeproof.scenarios.traffic import MAINLINE_FLOWS, RAMP_FLOWS, TRUCK_SHARE
+from mergeproof.strategies.params import DEFAULT
 
 FORMAT = "mergeproof.table2/1"
 FULL_DIR, QUICK_DIR = Path("reports/paper"), Path("reports/paper-quick")

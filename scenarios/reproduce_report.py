@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from scenarios.reproduce_rows import split_merges
-from scenarios.reproduce_tables import (
+from mergeproof.scenarios.reproduce_rows import split_merges
+from mergeproof.scenarios.reproduce_tables import (
     bookkeeping_table,
     both,
     change,

@@ -13,7 +13,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from scenarios.reproduce_stats import both_readings, ci95, mean, sum_counts
+from mergeproof.scenarios.reproduce_stats import both_readings, ci95, mean, sum_counts
 
 STRATS = ("none", "preemptive")
 GAP_ACCEPT = "gap.accept"  # the case path of a proved gap-acceptance merge (SPEC §2)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from scenarios.reproduce_rows import split_merges
-from scenarios.reproduce_stats import sum_counts
+from mergeproof.scenarios.reproduce_rows import split_merges
+from mergeproof.scenarios.reproduce_stats import sum_counts
 
 STRATS = ("none", "preemptive")
 

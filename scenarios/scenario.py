@@ -11,11 +11,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from scenarios.atomic import write_atomic
-from scenarios.errors import InputError
-from scenarios.scenario_actions import Action, parse_actions
-from scenarios.scenario_check import Checker, NonFinite, fmt, no_duplicate_keys, type_name
-from strategies.params import DEFAULT, OVERRIDABLE, TYPES, Params
+from mergeproof.scenarios.atomic import write_atomic
+from mergeproof.scenarios.errors import InputError
+from mergeproof.scenarios.scenario_actions import Action, parse_actions
+from mergeproof.scenarios.scenario_check import Checker, NonFinite, fmt, no_duplicate_keys, type_name
+from mergeproof.strategies.params import DEFAULT, OVERRIDABLE, TYPES, Params
 
 FORMAT = "mergeproof.scenario/1"
 LANES = ("ramp", "outer", "inner")

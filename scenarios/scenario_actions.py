@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
-from scenarios.scenario_check import Checker, fmt, type_name
-from strategies.params import Params
+from mergeproof.scenarios.scenario_check import Checker, fmt, type_name
+from mergeproof.strategies.params import Params
 
 ACTION_KEYS = ("t", "accel", "for", "lane")
 MAINLINE = ("outer", "inner")

@@ -9,7 +9,7 @@ import numbers
 from collections.abc import Callable
 from typing import Any
 
-from scenarios.errors import InputError
+from mergeproof.scenarios.errors import InputError
 
 
 class NonFinite:

@@ -25,10 +25,9 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
-
-from scenarios.network import Geometry
-from scenarios.replay import routes_xml
-from strategies.params import Params
+from mergeproof.scenarios.network import Geometry
+from mergeproof.scenarios.replay import routes_xml
+from mergeproof.strategies.params import Params
 
 MAINLINE_FLOWS = (1000, 1400, 1800)  # veh/h/lane
 RAMP_FLOWS = (300, 500, 600)  # veh/h

@@ -9,9 +9,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from scenarios.errors import InputError
-from scenarios.scenario import Action, dumps, load, loads, save
+from mergeproof.scenarios.errors import InputError
+from mergeproof.scenarios.scenario import Action, dumps, load, loads, save
 
 SRC = "script.json"
 O1 = 'vehicles[1] (id "o1").actions'  # a CAV on the outer lane

@@ -5,8 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-from scenarios.atomic import write_atomic
+from mergeproof.scenarios.atomic import write_atomic
 
 
 def test_creates_parents_and_writes(tmp_path: Path) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from verify.check import also_without_control
+from mergeproof.verify.check import also_without_control
 
 
 def _replay(pairs: list[tuple[str, str]], collisions: list | None = None) -> dict:

@@ -9,8 +9,7 @@ import types
 from pathlib import Path
 
 import pytest
-
-from verify.cli import main
+from mergeproof.verify.cli import main
 
 VERBS = ["check", "prove", "corners", "replay", "fuzz", "reproduce"]
 
@@ -97,7 +96,7 @@ def test_replay_missing_path_exits_2(tmp_path: Path, capsys: pytest.CaptureFixtu
 def test_console_script_exit_code(tmp_path: Path) -> None:
     path = _bad_scenario(tmp_path)
     proc = subprocess.run(
-        [sys.executable, "-m", "verify.cli", "replay", str(path)], capture_output=True, text=True, check=False
+        [sys.executable, "-m", "mergeproof", "replay", str(path)], capture_output=True, text=True, check=False
     )
     assert proc.returncode == 2
     assert proc.stdout == ""
@@ -118,7 +117,7 @@ def _good_scenario(tmp_path: Path, name: str, expect: dict[str, str] | None = No
 
 def _fake_replay(monkeypatch: pytest.MonkeyPatch, verdicts: dict[str, str]) -> list[list[str]]:
     """Stand-in for scenarios.replay (another module's job) that returns SPEC §5 dicts."""
-    from scenarios.scenario import load
+    from mergeproof.scenarios.scenario import load
 
     calls: list[list[str]] = []
 
@@ -152,9 +151,9 @@ def _fake_replay(monkeypatch: pytest.MonkeyPatch, verdicts: dict[str, str]) -> l
             )
         return out
 
-    module = types.ModuleType("scenarios.replay")
+    module = types.ModuleType("mergeproof.scenarios.replay")
     module.replay_files = replay_files  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "scenarios.replay", module)
+    monkeypatch.setitem(sys.modules, "mergeproof.scenarios.replay", module)
     return calls
 
 
@@ -215,16 +214,16 @@ def test_replay_validates_all_files_before_simulating(
 
 def test_unwritten_verb_module(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     # Simulate a verb whose module does not exist yet.
-    monkeypatch.setitem(sys.modules, "verify.fuzz", None)
+    monkeypatch.setitem(sys.modules, "mergeproof.verify.fuzz", None)
     assert main(["fuzz"]) == 2
     assert capsys.readouterr().err == "mergeproof: fuzz: not implemented yet\n"
 
 
 def test_verb_dispatch_passes_args(monkeypatch: pytest.MonkeyPatch) -> None:
     seen: list[object] = []
-    module = types.ModuleType("verify.corners")
+    module = types.ModuleType("mergeproof.verify.corners")
     module.run = lambda args: seen.append(args) or 1  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "verify.corners", module)
+    monkeypatch.setitem(sys.modules, "mergeproof.verify.corners", module)
     assert main(["corners", "--max", "3", "--seed", "7", "--out", "x"]) == 1
     (args,) = seen
     assert (args.controller, args.max, args.seed, args.out, args.json) == ("reference", 3, 7, "x", False)

@@ -13,17 +13,16 @@ from fractions import Fraction as F
 from pathlib import Path
 
 import pytest
-
-from scenarios.replay import merge_state
-from scenarios.scenario import Scenario, load
-from strategies.accept import wait_at
-from strategies.arith import FLOAT, ExactArith, Interval
-from strategies.cases import Ctx, plan_for
-from strategies.controllers import fallback, plan
-from strategies.params import DEFAULT as P
-from strategies.safety import failing, floor_waived, traffic_conditions
-from strategies.shield import room_spacing
-from strategies.state import MergeState, Vehicle, candidates, neighbourhood, ramp_arrival
+from mergeproof.scenarios.replay import merge_state
+from mergeproof.scenarios.scenario import Scenario, load
+from mergeproof.strategies.accept import wait_at
+from mergeproof.strategies.arith import FLOAT, ExactArith, Interval
+from mergeproof.strategies.cases import Ctx, plan_for
+from mergeproof.strategies.controllers import fallback, plan
+from mergeproof.strategies.params import DEFAULT as P
+from mergeproof.strategies.safety import failing, floor_waived, traffic_conditions
+from mergeproof.strategies.shield import room_spacing
+from mergeproof.strategies.state import MergeState, Vehicle, candidates, neighbourhood, ramp_arrival
 
 CORPUS = Path(__file__).resolve().parents[1] / "scenarios" / "corpus"
 EX = ExactArith()

@@ -14,8 +14,7 @@ from collections.abc import Callable
 import pytest
 import test_core_obligations
 import test_core_rules
-
-from verify import mutants
+from mergeproof.verify import mutants
 
 SAY_NO: dict[str, Callable[[], None]] = {
     name: fn for mod in (test_core_rules, test_core_obligations)

@@ -16,17 +16,16 @@ from __future__ import annotations
 from fractions import Fraction as F
 
 import z3
-
-from strategies.arith import ExactArith
-from strategies.domain import Domain, conditions
-from strategies.kinematics import Trajectory, min_gap
-from strategies.params import DEFAULT
-from strategies.plan import Plan, VehiclePlan
-from strategies.safety import conditions as plan_check
-from strategies.state import Neighbourhood, Vehicle
-from verify.core.domain import shapes, symbolic_state
-from verify.core.obligations import checks, everyone
-from verify.core.recheck import neighbourhood, room_instants
+from mergeproof.strategies.arith import ExactArith
+from mergeproof.strategies.domain import Domain, conditions
+from mergeproof.strategies.kinematics import Trajectory, min_gap
+from mergeproof.strategies.params import DEFAULT
+from mergeproof.strategies.plan import Plan, VehiclePlan
+from mergeproof.strategies.safety import conditions as plan_check
+from mergeproof.strategies.state import Neighbourhood, Vehicle
+from mergeproof.verify.core.domain import shapes, symbolic_state
+from mergeproof.verify.core.obligations import checks, everyone
+from mergeproof.verify.core.recheck import neighbourhood, room_instants
 
 AR = ExactArith()
 P = DEFAULT

@@ -17,17 +17,16 @@ from dataclasses import replace
 from fractions import Fraction as F
 
 import z3
-
-from strategies.kinematics import Trajectory
-from strategies.params import DEFAULT, Params
-from strategies.plan import Plan, VehiclePlan
-from verify.core import rules
-from verify.core.domain import Domain, shapes
-from verify.core.engine import state_names
-from verify.core.obligations import Check
-from verify.core.recheck import violation
-from verify.core.symbolic import Exit, PathResult, SideCondition, SymArith
-from verify.search import Slicer, Solver, candidates
+from mergeproof.strategies.kinematics import Trajectory
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.plan import Plan, VehiclePlan
+from mergeproof.verify.core import rules
+from mergeproof.verify.core.domain import Domain, shapes
+from mergeproof.verify.core.engine import state_names
+from mergeproof.verify.core.obligations import Check
+from mergeproof.verify.core.recheck import violation
+from mergeproof.verify.core.symbolic import Exit, PathResult, SideCondition, SymArith
+from mergeproof.verify.search import Slicer, Solver, candidates
 
 SHAPE = shapes()[0]  # R a CAV, p a CAV, nobody else
 #: reference merges R behind p (cav.ramp_adjust) here and keeps every obligation.

@@ -9,13 +9,12 @@ from fractions import Fraction
 from pathlib import Path
 
 import pytest
-
-from scenarios.scenario import load, loads
-from strategies.params import DEFAULT
-from verify.core import recheck
-from verify.core.domain import Domain, shapes
-from verify.corners import corners_shape, report, script, select, write_scenarios
-from verify.counterexample import braking_script, file_values, plan_keeps
+from mergeproof.scenarios.scenario import load, loads
+from mergeproof.strategies.params import DEFAULT
+from mergeproof.verify.core import recheck
+from mergeproof.verify.core.domain import Domain, shapes
+from mergeproof.verify.corners import corners_shape, report, script, select, write_scenarios
+from mergeproof.verify.counterexample import braking_script, file_values, plan_keeps
 
 SMALL = 45  # R=CAV p=CAV p-1=CAV: cav.ramp_adjust, p-1 outside the plan
 
@@ -108,7 +107,7 @@ def test_a_rewritten_file_is_byte_identical(written, tmp_path: Path) -> None:
 @pytest.mark.sumo
 def test_paper_replay_of_a_braking_file_is_not_safe(written) -> None:
     """paper follows its plan blind into the braking leader; reference refuses the plan."""
-    from scenarios.replay import replay_files
+    from mergeproof.scenarios.replay import replay_files
 
     _, files = written
     path = next(p for p in braking_files(files) if "gap_continuous" in p.name)

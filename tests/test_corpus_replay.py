@@ -6,9 +6,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from scenarios.replay import Replayer, replay_files, replay_scenario
-from scenarios.scenario import load
+from mergeproof.scenarios.replay import Replayer, replay_files, replay_scenario
+from mergeproof.scenarios.scenario import load
 
 pytestmark = pytest.mark.sumo
 
@@ -63,7 +62,7 @@ def test_reference_is_safe(results, path: Path) -> None:
 
 
 def test_cli_replay_corpus_exits_0(capsys) -> None:
-    from verify.cli import main
+    from mergeproof.verify.cli import main
 
     assert main(["replay", str(CORPUS), "--controller", "reference"]) == 0
     out = capsys.readouterr().out

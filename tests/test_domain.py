@@ -12,14 +12,13 @@ from __future__ import annotations
 from fractions import Fraction as F
 
 import pytest
-
-from strategies.accept import wait_at
-from strategies.arith import FLOAT, ExactArith
-from strategies.controllers import fallback, plan
-from strategies.domain import Domain, in_domain
-from strategies.params import DEFAULT as P
-from strategies.safety import failing
-from strategies.state import MergeState, Vehicle, candidates, reaches, scored
+from mergeproof.strategies.accept import wait_at
+from mergeproof.strategies.arith import FLOAT, ExactArith
+from mergeproof.strategies.controllers import fallback, plan
+from mergeproof.strategies.domain import Domain, in_domain
+from mergeproof.strategies.params import DEFAULT as P
+from mergeproof.strategies.safety import failing
+from mergeproof.strategies.state import MergeState, Vehicle, candidates, reaches, scored
 
 EX = ExactArith()
 Spec = tuple[str, float, float]  # (type, x, v)
@@ -173,8 +172,8 @@ def test_in_domain_is_every_neighbourhood_plan_may_try_inside_the_domain() -> No
     every gap try, R included in each (``strategies.domain.conditions``, as the proofs)."""
     import random
 
-    from strategies.domain import conditions, mainline_in_domain, ramp_in_domain, state_conditions
-    from strategies.state import gaps, neighbourhood
+    from mergeproof.strategies.domain import conditions, mainline_in_domain, ramp_in_domain, state_conditions
+    from mergeproof.strategies.state import gaps, neighbourhood
     rng = random.Random(11)
     seen = set()
     ex = ExactArith()

@@ -7,16 +7,16 @@ from __future__ import annotations
 from types import SimpleNamespace
 from typing import Any
 
-from scenarios.experiment import Preemptive
-from scenarios.experiment.observe import lanes
-from scenarios.experiment.waiting import wait
-from scenarios.network import geometry
-from scenarios.replay_sumo import LANE, POS, SPEED
-from strategies.arith import FLOAT
-from strategies.controllers import fallback
-from strategies.params import DEFAULT
-from strategies.plan import LANES
-from strategies.state import Vehicle
+from mergeproof.scenarios.experiment import Preemptive
+from mergeproof.scenarios.experiment.observe import lanes
+from mergeproof.scenarios.experiment.waiting import wait
+from mergeproof.scenarios.network import geometry
+from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.controllers import fallback
+from mergeproof.strategies.params import DEFAULT
+from mergeproof.strategies.plan import LANES
+from mergeproof.strategies.state import Vehicle
 
 
 class _Api:

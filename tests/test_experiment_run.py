@@ -11,12 +11,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from scenarios.experiment import SHIELD_REASONS, TIMING_KEYS, RunSpec, run
-from scenarios.experiment.measure import origin_of
-from scenarios.experiment.ssm import TTC_MAX, conflicts
-from scenarios.experiment.totals import Outcome, total_delay
-from scenarios.traffic import Demand, departures
+from mergeproof.scenarios.experiment import SHIELD_REASONS, TIMING_KEYS, RunSpec, run
+from mergeproof.scenarios.experiment.measure import origin_of
+from mergeproof.scenarios.experiment.ssm import TTC_MAX, conflicts
+from mergeproof.scenarios.experiment.totals import Outcome, total_delay
+from mergeproof.scenarios.traffic import Demand, departures
 
 # 1400 veh/h/lane and 600 veh/h on the ramp, seed 1, 60 s warm-up + 240 s: plans are
 # adopted and merge, and once a planned vehicle's Safe_ρ fails against a vehicle ahead, so

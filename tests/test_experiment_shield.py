@@ -7,18 +7,17 @@ import random
 from typing import Any
 
 import pytest
-
-from scenarios.experiment import Preemptive
-from scenarios.experiment.decide import gates_ok
-from scenarios.experiment.observe import lanes
-from scenarios.experiment.shielding import Move, Shield
-from scenarios.network import geometry
-from scenarios.replay_sumo import LANE, POS, SPEED
-from strategies.arith import FLOAT
-from strategies.kinematics import Trajectory
-from strategies.params import DEFAULT
-from strategies.plan import LANES, Plan, VehiclePlan
-from strategies.shield import command_lane, inv, reach_gap, safe_step
+from mergeproof.scenarios.experiment import Preemptive
+from mergeproof.scenarios.experiment.decide import gates_ok
+from mergeproof.scenarios.experiment.observe import lanes
+from mergeproof.scenarios.experiment.shielding import Move, Shield
+from mergeproof.scenarios.network import geometry
+from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.kinematics import Trajectory
+from mergeproof.strategies.params import DEFAULT
+from mergeproof.strategies.plan import LANES, Plan, VehiclePlan
+from mergeproof.strategies.shield import command_lane, inv, reach_gap, safe_step
 
 TYPES = ("CAV", "CAT")
 

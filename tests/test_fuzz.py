@@ -5,12 +5,11 @@ the same ``actions`` as ``corners`` (one function, ``counterexample.braking_scen
 from __future__ import annotations
 
 import pytest
-
-from scenarios.scenario import validate
-from strategies.params import DEFAULT
-from verify.core.domain import Domain, shapes
-from verify.corners import corners_shape
-from verify.fuzz import finding, violations
+from mergeproof.scenarios.scenario import validate
+from mergeproof.strategies.params import DEFAULT
+from mergeproof.verify.core.domain import Domain, shapes
+from mergeproof.verify.corners import corners_shape
+from mergeproof.verify.fuzz import finding, violations
 
 SMALL = 45
 
@@ -43,7 +42,7 @@ def test_a_braking_finding_is_written_with_the_corners_actions(braking_state) ->
     (act,) = scn.vehicle(vid).actions
     assert act.accel == -float(DEFAULT.types[scn.vehicle(vid).type].decel)
     # the same state through corners gives the same script (one function writes both)
-    from verify.counterexample import braking_scenario
+    from mergeproof.verify.counterexample import braking_scenario
 
     obj, outcome, _ = braking_scenario("paper", "x", "d", shape, values, Domain(), DEFAULT, v.path,
                                        v.obligation, v.detail)

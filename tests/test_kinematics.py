@@ -12,9 +12,8 @@ from fractions import Fraction as F
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from strategies.arith import FLOAT, ExactArith, Interval, Undecided, Undefined
-from strategies.kinematics import Trajectory, gap_ge, gaps_hold, min_gap
+from mergeproof.strategies.arith import FLOAT, ExactArith, Interval, Undecided, Undefined
+from mergeproof.strategies.kinematics import Trajectory, gap_ge, gaps_hold, min_gap
 
 EX = ExactArith()
 V_MAX = F(250, 9)  # 100 km/h

@@ -8,11 +8,10 @@ from fractions import Fraction
 from pathlib import Path
 
 import pytest
-
-from scenarios.network import build_network, float_at_most, geometry
-from scenarios.replay_sumo import routes_xml
-from scenarios.scenario import load
-from strategies.params import DEFAULT
+from mergeproof.scenarios.network import build_network, float_at_most, geometry
+from mergeproof.scenarios.replay_sumo import routes_xml
+from mergeproof.scenarios.scenario import load
+from mergeproof.strategies.params import DEFAULT
 
 SAMPLES = [
     ("ramp", -400.0), ("ramp", -123.4), ("ramp", 0.0), ("ramp", 0.5), ("ramp", 200.0),

@@ -8,11 +8,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from scenarios.network import geometry
-from scenarios.replay import Replayer
-from scenarios.replay_sumo import LANE, POS, SPEED, SPEED_MODE_DEFAULT
-from scenarios.scenario import Scenario, validate
+from mergeproof.scenarios.network import geometry
+from mergeproof.scenarios.replay import Replayer
+from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED, SPEED_MODE_DEFAULT
+from mergeproof.scenarios.scenario import Scenario, validate
 
 pytestmark = pytest.mark.sumo
 
@@ -128,7 +127,7 @@ def _corpus_with_script(name: str, who: str, actions: list[dict[str, Any]]) -> S
 def test_the_script_wins_over_a_plan(rp: Replayer, controller: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Both controllers' first plan here has q+1 decelerate (lc.rear_yields); q+1 is
     scripted, so it follows its script, not the plan, and the controller was told."""
-    import scenarios.replay_run as replay_run
+    import mergeproof.scenarios.replay_run as replay_run
 
     real, seen = replay_run.decide, []
 

@@ -7,12 +7,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from scenarios.replay import Replayer
-from scenarios.scenario import Scenario, validate
-from strategies.domain import in_domain
-from strategies.params import DEFAULT
-from strategies.state import MergeState
+from mergeproof.scenarios.replay import Replayer
+from mergeproof.scenarios.scenario import Scenario, validate
+from mergeproof.strategies.domain import in_domain
+from mergeproof.strategies.params import DEFAULT
+from mergeproof.strategies.state import MergeState
 
 pytestmark = pytest.mark.sumo
 
@@ -40,7 +39,7 @@ def run_spied(rp: Replayer, scn: Scenario, controller: str, monkeypatch: pytest.
               override: Any = None) -> tuple[dict[str, Any], list[MergeState]]:
     """The replay and every state the controller was handed (``override``: the first
     decision, followed under the runtime shield)."""
-    import scenarios.replay_run as replay_run
+    import mergeproof.scenarios.replay_run as replay_run
 
     real, states = replay_run.decide, []
 
@@ -111,10 +110,10 @@ def test_entry_intervention_names_the_changer(rp: Replayer, monkeypatch: pytest.
                              veh("R", "ramp", -143.0, 11.0, "CAT")])
     # The whole-state check refuses this plan now; followed under the shield all the same,
     # the entry check still stops pm1's change in front of the overtaking pp1.
-    from scenarios.replay_run import merge_state
-    from strategies.arith import FLOAT
-    from strategies.controllers import decide
-    from strategies.state import Vehicle, neighbourhood
+    from mergeproof.scenarios.replay_run import merge_state
+    from mergeproof.strategies.arith import FLOAT
+    from mergeproof.strategies.controllers import decide
+    from mergeproof.strategies.state import Vehicle, neighbourhood
     state = merge_state("R", [Vehicle(v.id, v.type, v.lane, v.x, v.v) for v in scn.vehicles], scn.world())
     local = decide(FLOAT, scn.world(), neighbourhood(state, next(v for v in state.outer if v.id == "pm1")),
                    "reference")
@@ -130,8 +129,8 @@ def test_entry_intervention_names_the_changer(rp: Replayer, monkeypatch: pytest.
 
 
 def test_override_counts_as_the_first_decision(rp: Replayer) -> None:
-    from strategies.kinematics import Trajectory
-    from strategies.plan import Plan, VehiclePlan
+    from mergeproof.strategies.kinematics import Trajectory
+    from mergeproof.strategies.plan import Plan, VehiclePlan
 
     scn = built("override", [veh("R", "ramp", 20.0, 20.0, "CAT")])
     merge = VehiclePlan("R", "CAT", "ramp", Trajectory(20.0, 20.0, ((0.0, 0.0),)), 1.25, "outer")

@@ -6,12 +6,11 @@ import json
 from typing import Any
 
 import pytest
-
-from scenarios.replay import Replayer, replay_files
-from scenarios.scenario import Scenario, validate
-from strategies.kinematics import Trajectory
-from strategies.plan import Plan, VehiclePlan
-from strategies.state import MergeState
+from mergeproof.scenarios.replay import Replayer, replay_files
+from mergeproof.scenarios.scenario import Scenario, validate
+from mergeproof.strategies.kinematics import Trajectory
+from mergeproof.strategies.plan import Plan, VehiclePlan
+from mergeproof.strategies.state import MergeState
 
 pytestmark = pytest.mark.sumo
 
@@ -120,7 +119,7 @@ def test_lane_change_at_planned_instant(rp: Replayer) -> None:
 
 
 def test_replay_files_validates_first(tmp_path) -> None:
-    from scenarios.errors import InputError
+    from mergeproof.scenarios.errors import InputError
 
     good = tmp_path / "a.json"
     good.write_text(json.dumps({"format": "mergeproof.scenario/1", "name": "g", "vehicles": [FAR_R]}))
@@ -153,7 +152,7 @@ def test_dead_end_is_diverged_and_emergency(rp: Replayer) -> None:
 
 
 def test_fallback_replans_every_second(rp: Replayer, monkeypatch: pytest.MonkeyPatch) -> None:
-    import scenarios.replay_run as replay_run
+    import mergeproof.scenarios.replay_run as replay_run
 
     calls: list[float] = []
 
@@ -191,10 +190,10 @@ def _reference_plan(scn: Scenario, neighbourhood_only: bool = False) -> Plan:
     """reference's first decision for ``scn`` over floats, as the replay makes it; with
     ``neighbourhood_only`` the plan ``decide`` finds for the first §3.2.1 candidate that
     has one, before the whole-state check (what the controller adopted before it)."""
-    from scenarios.replay import merge_state
-    from strategies.arith import FLOAT
-    from strategies.controllers import decide, plan
-    from strategies.state import Vehicle, candidates, neighbourhood
+    from mergeproof.scenarios.replay import merge_state
+    from mergeproof.strategies.arith import FLOAT
+    from mergeproof.strategies.controllers import decide, plan
+    from mergeproof.strategies.state import Vehicle, candidates, neighbourhood
 
     vehicles = [Vehicle(v.id, v.type, v.lane, float(v.x), float(v.v)) for v in scn.vehicles]
     state = merge_state(scn.target, vehicles, scn.world())

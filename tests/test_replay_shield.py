@@ -8,17 +8,16 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-
-from scenarios.network import geometry
-from scenarios.replay import Replayer
-from scenarios.replay_shield import REASONS
-from scenarios.replay_sumo import LANE, POS, SPEED, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
-from scenarios.scenario import Scenario, validate
-from strategies.arith import FLOAT
-from strategies.kinematics import Trajectory
-from strategies.params import DEFAULT as P
-from strategies.plan import Plan, VehiclePlan
-from strategies.shield import inv, safe_step
+from mergeproof.scenarios.network import geometry
+from mergeproof.scenarios.replay import Replayer
+from mergeproof.scenarios.replay_shield import REASONS
+from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
+from mergeproof.scenarios.scenario import Scenario, validate
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.kinematics import Trajectory
+from mergeproof.strategies.params import DEFAULT as P
+from mergeproof.strategies.plan import Plan, VehiclePlan
+from mergeproof.strategies.shield import inv, safe_step
 
 pytestmark = pytest.mark.sumo
 

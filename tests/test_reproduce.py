@@ -9,15 +9,21 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from scenarios import reproduce
-from scenarios.errors import InputError
-from scenarios.experiment import SHIELD_REASONS, crossing, free_flow_time, mean_delay, mean_speed, section
-from scenarios.reproduce import ci95, improvement
-from scenarios.reproduce_rows import split_merges
-from scenarios.reproduce_stats import both_readings, fieller95, ratio_ci95, ratio_improvement
-from scenarios.traffic import TRUCK_SHARE, Demand, departures
-from verify.cli import main
+from mergeproof.scenarios import reproduce
+from mergeproof.scenarios.errors import InputError
+from mergeproof.scenarios.experiment import (
+    SHIELD_REASONS,
+    crossing,
+    free_flow_time,
+    mean_delay,
+    mean_speed,
+    section,
+)
+from mergeproof.scenarios.reproduce import ci95, improvement
+from mergeproof.scenarios.reproduce_rows import split_merges
+from mergeproof.scenarios.reproduce_stats import both_readings, fieller95, ratio_ci95, ratio_improvement
+from mergeproof.scenarios.traffic import TRUCK_SHARE, Demand, departures
+from mergeproof.verify.cli import main
 
 # --- metrics on hand-computed numbers ------------------------------------------------------
 

@@ -11,9 +11,8 @@ from typing import Any
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from scenarios.errors import InputError
-from scenarios.scenario import (
+from mergeproof.scenarios.errors import InputError
+from mergeproof.scenarios.scenario import (
     FORMAT,
     Scenario,
     ScenarioVehicle,
@@ -23,7 +22,7 @@ from scenarios.scenario import (
     save,
     validate,
 )
-from strategies.params import DEFAULT
+from mergeproof.strategies.params import DEFAULT
 
 SRC = "case.json"
 V_MAX = float(DEFAULT.v_max)

@@ -13,13 +13,12 @@ import random
 from fractions import Fraction as F
 
 import pytest
-
-from strategies import shield as sh
-from strategies.arith import FLOAT, ExactArith, Interval
-from strategies.kinematics import Piece, Trajectory, min_gap
-from strategies.params import DEFAULT as P
-from strategies.shield import NO_REACTION, OWN_DECEL, SOUND, Rule
-from verify.core.shield import PAIRS, PARTS, prove_shield
+from mergeproof.strategies import shield as sh
+from mergeproof.strategies.arith import FLOAT, ExactArith, Interval
+from mergeproof.strategies.kinematics import Piece, Trajectory, min_gap
+from mergeproof.strategies.params import DEFAULT as P
+from mergeproof.strategies.shield import NO_REACTION, OWN_DECEL, SOUND, Rule
+from mergeproof.verify.core.shield import PAIRS, PARTS, prove_shield
 
 EX = ExactArith()
 n = EX.num
@@ -280,7 +279,7 @@ def test_rooms_hold_checks_every_piece_pair() -> None:
 def test_reach_gap_is_proved_and_a_weaker_one_is_refuted() -> None:
     """The experiment's far-vehicle filter (``shield.reach_gap``) is proved for every type
     pair; without its acceleration terms it is not, and the model is confirmed exactly."""
-    from verify.core.reach import prove_reach
+    from mergeproof.verify.core.reach import prove_reach
 
     assert [e["status"] for e in prove_reach(P)] == ["proved"] * 4
 

@@ -14,19 +14,18 @@ from fractions import Fraction
 
 import pytest
 import z3
-
-from scenarios.replay import merge_state
-from scenarios.scenario import validate
-from strategies.arith import FLOAT, ExactArith
-from strategies.controllers import decide, decide_or_fallback
-from strategies.params import DEFAULT
-from strategies.state import Vehicle, neighbourhood
-from verify import mutants
-from verify.core.domain import Domain, Shape, shapes
-from verify.core.obligations import checks
-from verify.core.recheck import neighbourhood as exact_neighbourhood
-from verify.core.symbolic import SymArith, explore
-from verify.prove import CASE_IDS, merge_proved, prove
+from mergeproof.scenarios.replay import merge_state
+from mergeproof.scenarios.scenario import validate
+from mergeproof.strategies.arith import FLOAT, ExactArith
+from mergeproof.strategies.controllers import decide, decide_or_fallback
+from mergeproof.strategies.params import DEFAULT
+from mergeproof.strategies.state import Vehicle, neighbourhood
+from mergeproof.verify import mutants
+from mergeproof.verify.core.domain import Domain, Shape, shapes
+from mergeproof.verify.core.obligations import checks
+from mergeproof.verify.core.recheck import neighbourhood as exact_neighbourhood
+from mergeproof.verify.core.symbolic import SymArith, explore
+from mergeproof.verify.prove import CASE_IDS, merge_proved, prove
 
 SHAPES = [shapes()[0], shapes()[1]]  # paper: R a CAV, p a CAV, without / with p+1
 
@@ -246,7 +245,7 @@ def test_mutant_caught(obligation: str) -> None:
 
 
 def test_mutant_is_restored() -> None:
-    import strategies.safety as safety
+    import mergeproof.strategies.safety as safety
 
     m = mutants.BY_NAME["safety.drop_lane_end"]
     before = safety.conditions.__code__
@@ -279,7 +278,7 @@ def test_paper_proof_is_deterministic() -> None:
 
 
 def test_corners_are_deterministic_for_a_seed() -> None:
-    from verify.corners import corners, report
+    from mergeproof.verify.corners import corners, report
 
     def once(seed: int) -> str:
         # Spawned workers, as the CLI runs it: z3's answers within a resource limit depend
@@ -296,7 +295,7 @@ def test_a_shapes_corners_do_not_depend_on_what_the_worker_did_before() -> None:
     """Pool workers are handed shapes in whatever order they come free; each job starts
     in a fresh z3 context (``engine.fresh_context``), so a shape's counterexamples are
     the same whether or not its worker searched another shape first."""
-    from verify.corners import corners_shape
+    from mergeproof.verify.corners import corners_shape
 
     def job(i: int) -> tuple:
         return ("paper", shapes()[i], Domain(), DEFAULT, 2, 0, 10_000)
@@ -313,8 +312,8 @@ def test_a_shapes_corners_do_not_depend_on_what_the_worker_did_before() -> None:
 def test_corners_prefer_states_that_plan_hands_to_p() -> None:
     """A counterexample marked ``selected`` is one where §3.2.1 picks the shape's p, so
     that ``plan`` itself — what a SUMO replay runs — takes the counterexample's path."""
-    from verify.core.recheck import plan_takes
-    from verify.corners import corners_shape
+    from mergeproof.verify.core.recheck import plan_takes
+    from mergeproof.verify.corners import corners_shape
 
     found = corners_shape(("paper", shapes()[1], Domain(), DEFAULT, 2, 0, 10_000))
     chosen = [f for f in found if f["selected"] and f["obligation"] != "defined"]

@@ -14,12 +14,11 @@ from fractions import Fraction as F
 
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-
-from strategies.arith import ExactArith, Interval
-from strategies.controllers import plan
-from strategies.domain import in_domain
-from strategies.params import DEFAULT as P
-from strategies.state import MergeState, Vehicle
+from mergeproof.strategies.arith import ExactArith, Interval
+from mergeproof.strategies.controllers import plan
+from mergeproof.strategies.domain import in_domain
+from mergeproof.strategies.params import DEFAULT as P
+from mergeproof.strategies.state import MergeState, Vehicle
 
 EX = ExactArith()
 

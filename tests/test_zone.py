@@ -11,14 +11,14 @@ from __future__ import annotations
 import random
 from fractions import Fraction
 
-from strategies.arith import FLOAT, ExactArith
-from strategies.controllers import plan
-from strategies.kinematics import Trajectory, common, min_gap
-from strategies.params import DEFAULT
-from strategies.plan import LANES, Plan, VehiclePlan
-from strategies.safety import lane_occupancy
-from strategies.state import Committed, MergeState, Vehicle
-from strategies.zone import Zone, coordinate, release, seen_from
+from mergeproof.strategies.arith import FLOAT, ExactArith
+from mergeproof.strategies.controllers import plan
+from mergeproof.strategies.kinematics import Trajectory, common, min_gap
+from mergeproof.strategies.params import DEFAULT
+from mergeproof.strategies.plan import LANES, Plan, VehiclePlan
+from mergeproof.strategies.safety import lane_occupancy
+from mergeproof.strategies.state import Committed, MergeState, Vehicle
+from mergeproof.strategies.zone import Zone, coordinate, release, seen_from
 
 EX = ExactArith()
 

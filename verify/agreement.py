@@ -13,11 +13,11 @@ import random
 from dataclasses import dataclass
 from fractions import Fraction as F
 
-from strategies.arith import FLOAT, ExactArith, Undecided, Undefined
-from strategies.controllers import plan
-from strategies.domain import Domain, in_domain
-from strategies.params import DEFAULT, Params
-from strategies.state import MergeState, Vehicle
+from mergeproof.strategies.arith import FLOAT, ExactArith, Undecided, Undefined
+from mergeproof.strategies.controllers import plan
+from mergeproof.strategies.domain import Domain, in_domain
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.state import MergeState, Vehicle
 
 
 @dataclass

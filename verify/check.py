@@ -15,9 +15,9 @@ import sys
 import time
 from pathlib import Path
 
-from scenarios.atomic import write_atomic
-from scenarios.files import collect
-from strategies.params import DEFAULT
+from mergeproof.scenarios.atomic import write_atomic
+from mergeproof.scenarios.files import collect
+from mergeproof.strategies.params import DEFAULT
 
 from . import report_md
 from .agreement import measure
@@ -50,7 +50,7 @@ def _bar(stage: str):  # noqa: ANN202
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
-    from scenarios.replay import replay_files
+    from mergeproof.scenarios.replay import replay_files
 
     seed = getattr(args, "seed", 0) or 0
     dom = Domain()

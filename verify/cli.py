@@ -14,9 +14,9 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TextIO
 
-from scenarios.errors import InputError
-from strategies.cases import CASE_IDS
-from strategies.controllers import CONTROLLERS as PLANNERS
+from mergeproof.scenarios.errors import InputError
+from mergeproof.strategies.cases import CASE_IDS
+from mergeproof.strategies.controllers import CONTROLLERS as PLANNERS
 
 from .core.obligations import OBLIGATIONS
 
@@ -116,13 +116,13 @@ def _min_gap_text(result: dict[str, Any]) -> str:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from scenarios.files import collect
-    from scenarios.scenario import load
+    from mergeproof.scenarios.files import collect
+    from mergeproof.scenarios.scenario import load
 
     files = collect(args.paths)
     # Validate every file before simulating any: a broken file means nothing is simulated.
     scenarios = [load(f) for f in files]
-    replay_files = _lookup("scenarios.replay", "replay_files")
+    replay_files = _lookup("mergeproof.scenarios.replay", "replay_files")
     many = len(files) > PROGRESS_THRESHOLD and sys.stderr.isatty()
     results: list[dict[str, Any]] = replay_files(
         files, args.controller, _Progress(sys.stderr) if many else None
@@ -193,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
                    help="only neighbourhood shapes A..B of verify.core.domain.shapes() (a partial run, "
                         "labelled as such in every report); default: all")
-    p.set_defaults(handler=_dispatch("verify.check"))
+    p.set_defaults(handler=_dispatch("mergeproof.verify.check"))
 
     p = verbs.add_parser(
         "prove", help="discharge proof obligations", description="Discharge proof obligations (SPEC §3)."
@@ -202,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--case", choices=CASES, metavar="ID", help="only obligations of paths through this case")
     p.add_argument("--obligation", choices=OBLIGATIONS, metavar="ID", help="only this obligation")
     _add_json(p)
-    p.set_defaults(handler=_dispatch("verify.prove"))
+    p.set_defaults(handler=_dispatch("mergeproof.verify.prove"))
 
     p = verbs.add_parser(
         "corners",
@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max", type=_positive_int, metavar="N", help="at most N counterexamples")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
     _add_json(p)
-    p.set_defaults(handler=_dispatch("verify.corners"))
+    p.set_defaults(handler=_dispatch("mergeproof.verify.corners"))
 
     p = verbs.add_parser(
         "replay",
@@ -235,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--examples", type=_positive_int, metavar="N", help="number of examples to try")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
     _add_json(p)
-    p.set_defaults(handler=_dispatch("verify.fuzz"))
+    p.set_defaults(handler=_dispatch("mergeproof.verify.fuzz"))
 
     p = verbs.add_parser(
         "reproduce",
@@ -248,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--truck-share", metavar="F", default=None,
                    help="share of trucks (CAT) in the demand, in [0, 0.5] (default 0.2)")
     _add_json(p)
-    p.set_defaults(handler=_dispatch("scenarios.reproduce"))
+    p.set_defaults(handler=_dispatch("mergeproof.scenarios.reproduce"))
     return parser
 
 

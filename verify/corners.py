@@ -24,11 +24,10 @@ from fractions import Fraction
 from pathlib import Path
 
 import z3
-
-from scenarios.atomic import write_atomic
-from scenarios.scenario import dumps, validate
-from strategies.params import DEFAULT, Params
-from strategies.state import first_candidate
+from mergeproof.scenarios.atomic import write_atomic
+from mergeproof.scenarios.scenario import dumps, validate
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.state import first_candidate
 
 from .core import recheck
 from .core.domain import Domain, Shape, for_controller, symbolic_state

@@ -18,13 +18,13 @@ import math
 from dataclasses import dataclass
 from fractions import Fraction
 
-from scenarios.errors import InputError
-from scenarios.replay import merge_state
-from scenarios.scenario import Scenario, validate
-from strategies.arith import FLOAT, ExactArith, Undecided, Undefined
-from strategies.controllers import decide_or_fallback, plan
-from strategies.params import DEFAULT, Params
-from strategies.state import Vehicle
+from mergeproof.scenarios.errors import InputError
+from mergeproof.scenarios.replay import merge_state
+from mergeproof.scenarios.scenario import Scenario, validate
+from mergeproof.strategies.arith import FLOAT, ExactArith, Undecided, Undefined
+from mergeproof.strategies.controllers import decide_or_fallback, plan
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.state import Vehicle
 
 from .core import recheck
 from .core.domain import Domain, Shape

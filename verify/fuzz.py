@@ -19,14 +19,13 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, Phase, given, seed, settings
 from hypothesis import strategies as st
-
-from scenarios.atomic import write_atomic
-from scenarios.scenario import dumps, validate
-from strategies.arith import ExactArith, Num, Undecided, Undefined
-from strategies.controllers import decide_or_fallback
-from strategies.params import DEFAULT, Params
-from strategies.plan import Plan
-from strategies.state import Neighbourhood
+from mergeproof.scenarios.atomic import write_atomic
+from mergeproof.scenarios.scenario import dumps, validate
+from mergeproof.strategies.arith import ExactArith, Num, Undecided, Undefined
+from mergeproof.strategies.controllers import decide_or_fallback
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.plan import Plan
+from mergeproof.strategies.state import Neighbourhood
 
 from .core import recheck
 from .core.domain import Domain, Shape, for_controller

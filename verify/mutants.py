@@ -70,7 +70,7 @@ def applied(m: Mutant) -> AbstractContextManager[Hits]:
 # fault itself.  Mutants equivalent for the proofs are run and reported, but carry the
 # reason in ``equivalent`` and do not count in the score.
 
-C, S_, K, A = "strategies.cases", "strategies.safety", "strategies.controllers", "strategies.accept"
+C, S_, K, A = (f"mergeproof.strategies.{m}" for m in ("cases", "safety", "controllers", "accept"))
 
 
 def _e(module: str, function: str, op: str, k: int = 0, old: str = "", new: str = "") -> Edit:
@@ -191,8 +191,8 @@ CONTROLLER: tuple[Mutant, ...] = (
 
 # ---- verifier mutants ---------------------------------------------------------------
 # Each is a fault an independent review found that left every default test green.
-R_, RC, OB, KN, DM = ("verify.core.rules", "verify.core.recheck", "verify.core.obligations",
-                      "strategies.kinematics", "strategies.domain")
+R_, RC, OB = (f"mergeproof.verify.core.{m}" for m in ("rules", "recheck", "obligations"))
+KN, DM = "mergeproof.strategies.kinematics", "mergeproof.strategies.domain"
 
 
 def _v(name: str, edit: Edit, what: str, *tests: str) -> Mutant:

@@ -10,10 +10,9 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 
 import z3
-
-from strategies.cases import CASE_IDS
-from strategies.controllers import decide_or_fallback
-from strategies.params import DEFAULT, Params
+from mergeproof.strategies.cases import CASE_IDS
+from mergeproof.strategies.controllers import decide_or_fallback
+from mergeproof.strategies.params import DEFAULT, Params
 
 from .core import pair, recheck
 from .core.domain import Domain, Shape, for_controller
@@ -101,7 +100,7 @@ def _sampled_witnesses(controller: str, shape: Shape, dom: Domain, P: Params, re
     what runs.  z3 is asked only for what sampling misses."""
     import random
 
-    from strategies.arith import FLOAT, Undefined
+    from mergeproof.strategies.arith import FLOAT, Undefined
 
     from .core.recheck import neighbourhood as concrete
 

@@ -21,8 +21,7 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 
 import z3
-
-from strategies.controllers import PLAN_CHECK
+from mergeproof.strategies.controllers import PLAN_CHECK
 
 from .core.rules import Facts, ask, full
 from .core.symbolic import PathResult

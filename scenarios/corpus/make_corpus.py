@@ -23,13 +23,13 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))
 
-from scenarios.replay import Replayer, merge_state  # noqa: E402
-from scenarios.scenario import Scenario, ScenarioVehicle, save, validate  # noqa: E402
-from strategies.arith import FLOAT, ExactArith, Undecided, Undefined  # noqa: E402
-from strategies.controllers import plan  # noqa: E402
-from strategies.params import DEFAULT, TYPES  # noqa: E402
-from strategies.safety import failing  # noqa: E402
-from strategies.state import MergeState, Vehicle, ramp_arrival  # noqa: E402
+from mergeproof.scenarios.replay import Replayer, merge_state  # noqa: E402
+from mergeproof.scenarios.scenario import Scenario, ScenarioVehicle, save, validate  # noqa: E402
+from mergeproof.strategies.arith import FLOAT, ExactArith, Undecided, Undefined  # noqa: E402
+from mergeproof.strategies.controllers import plan  # noqa: E402
+from mergeproof.strategies.params import DEFAULT, TYPES  # noqa: E402
+from mergeproof.strategies.safety import failing  # noqa: E402
+from mergeproof.strategies.state import MergeState, Vehicle, ramp_arrival  # noqa: E402
 
 HORIZON = 40.0
 

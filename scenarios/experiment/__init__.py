@@ -53,11 +53,11 @@ relaxed headways), ``waiting`` (fallback), ``measure``, ``stats``, ``observe``.
 
 from __future__ import annotations
 
-from scenarios.experiment.decide import CONTROL_X
-from scenarios.experiment.driver import Preemptive
-from scenarios.experiment.measure import crossing, free_flow_time, mean_delay, mean_speed, section
-from scenarios.experiment.run import STRATEGIES, TIMING_KEYS, RunSpec, run
-from scenarios.experiment.stats import SHIELD_REASONS, ControlStats
+from mergeproof.scenarios.experiment.decide import CONTROL_X
+from mergeproof.scenarios.experiment.driver import Preemptive
+from mergeproof.scenarios.experiment.measure import crossing, free_flow_time, mean_delay, mean_speed, section
+from mergeproof.scenarios.experiment.run import STRATEGIES, TIMING_KEYS, RunSpec, run
+from mergeproof.scenarios.experiment.stats import SHIELD_REASONS, ControlStats
 
 __all__ = [
     "CONTROL_X", "SHIELD_REASONS", "STRATEGIES", "TIMING_KEYS", "ControlStats", "Preemptive", "RunSpec",

@@ -6,12 +6,12 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from scenarios.experiment.decide import CONTROL_X, REPLAN_PERIOD, round_of
-from scenarios.experiment.observe import LaneRows
-from scenarios.replay_sumo import LANE, SPEED, Results
+from mergeproof.scenarios.experiment.decide import CONTROL_X, REPLAN_PERIOD, round_of
+from mergeproof.scenarios.experiment.observe import LaneRows
+from mergeproof.scenarios.replay_sumo import LANE, SPEED, Results
 
 if TYPE_CHECKING:
-    from scenarios.experiment.driver import Preemptive
+    from mergeproof.scenarios.experiment.driver import Preemptive
 
 RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
 

@@ -19,22 +19,29 @@ import math
 import time
 from typing import TYPE_CHECKING, Any
 
-from scenarios.experiment.observe import LaneRows
-from scenarios.experiment.shielding import Move
-from scenarios.replay_sumo import SPEED, Results
-from scenarios.replay_tracks import EPS_T
-from strategies.arith import FLOAT, Undefined
-from strategies.cases import Ctx, Infeasible, plan_for
-from strategies.controllers import fallback
-from strategies.domain import mainline_in_domain, ramp_in_domain
-from strategies.kinematics import Trajectory
-from strategies.plan import LANES, Plan, VehiclePlan
-from strategies.safety import failing
-from strategies.state import Committed, MergeState, Neighbourhood, Vehicle, candidates, neighbourhood
-from strategies.zone import Zone, coordinate, release, seen_from
+from mergeproof.scenarios.experiment.observe import LaneRows
+from mergeproof.scenarios.experiment.shielding import Move
+from mergeproof.scenarios.replay_sumo import SPEED, Results
+from mergeproof.scenarios.replay_tracks import EPS_T
+from mergeproof.strategies.arith import FLOAT, Undefined
+from mergeproof.strategies.cases import Ctx, Infeasible, plan_for
+from mergeproof.strategies.controllers import fallback
+from mergeproof.strategies.domain import mainline_in_domain, ramp_in_domain
+from mergeproof.strategies.kinematics import Trajectory
+from mergeproof.strategies.plan import LANES, Plan, VehiclePlan
+from mergeproof.strategies.safety import failing
+from mergeproof.strategies.state import (
+    Committed,
+    MergeState,
+    Neighbourhood,
+    Vehicle,
+    candidates,
+    neighbourhood,
+)
+from mergeproof.strategies.zone import Zone, coordinate, release, seen_from
 
 if TYPE_CHECKING:
-    from scenarios.experiment.driver import Preemptive
+    from mergeproof.scenarios.experiment.driver import Preemptive
 
 CONTROL_X = -300.0  # m on the ramp: where R is handed to the controller
 REPLAN_PERIOD = 1.0  # s between two decisions for a ramp vehicle without a plan

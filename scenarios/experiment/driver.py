@@ -20,18 +20,18 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from scenarios.experiment.bookkeeping import decide_ramp, merged, relax_gaps
-from scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
-from scenarios.experiment.shielding import Move, Shield
-from scenarios.experiment.stats import ControlStats
-from scenarios.experiment.waiting import wait
-from scenarios.network import Geometry, float_at_most
-from scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
-from scenarios.replay_sumo import LANE, POS, SPEED, Results
-from scenarios.replay_tracks import Track, complete_lane_change, tracks
-from strategies.arith import FLOAT
-from strategies.params import Params
-from strategies.plan import LANES, Plan
+from mergeproof.scenarios.experiment.bookkeeping import decide_ramp, merged, relax_gaps
+from mergeproof.scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
+from mergeproof.scenarios.experiment.shielding import Move, Shield
+from mergeproof.scenarios.experiment.stats import ControlStats
+from mergeproof.scenarios.experiment.waiting import wait
+from mergeproof.scenarios.network import Geometry, float_at_most
+from mergeproof.scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
+from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED, Results
+from mergeproof.scenarios.replay_tracks import Track, complete_lane_change, tracks
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.params import Params
+from mergeproof.strategies.plan import LANES, Plan
 
 
 @dataclass

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from scenarios.experiment.observe import FUEL, LaneMap
-from scenarios.replay_sumo import LANE, POS, SPEED, Results
-from strategies.params import DEFAULT, Params
+from mergeproof.scenarios.experiment.observe import FUEL, LaneMap
+from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED, Results
+from mergeproof.strategies.params import DEFAULT, Params
 
 MAIN_IN, RAMP_IN, X_OUT = -900.0, -350.0, 650.0  # measured section (front bumper)
 SPEED_BIN = 30.0  # s, Fig. 13

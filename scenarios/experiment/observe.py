@@ -3,7 +3,7 @@ vehicles per logical lane (SPEC §1 coordinates)."""
 
 from __future__ import annotations
 
-from scenarios.replay_sumo import LANE, POS, SPEED, Results
+from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED, Results
 
 # libsumo's VAR_FUELCONSUMPTION beside the replay's variables (the id, not the constants
 # module: importing libsumo here would repoint SUMO_HOME, see ``replay_sumo``).

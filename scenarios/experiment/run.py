@@ -16,8 +16,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from scenarios.experiment.driver import Preemptive
-from scenarios.experiment.measure import (
+from mergeproof.scenarios.experiment.driver import Preemptive
+from mergeproof.scenarios.experiment.measure import (
     TRACE_EVERY,
     TRACE_SPAN,
     X_OUT,
@@ -31,14 +31,14 @@ from scenarios.experiment.measure import (
     summary,
     tripinfo,
 )
-from scenarios.experiment.observe import VARIABLES
-from scenarios.experiment.ssm import conflicts, ssm_options
-from scenarios.experiment.totals import Outcome, total_delay
-from scenarios.network import Geometry, build_network, geometry
-from scenarios.replay import sumo_options
-from scenarios.traffic import Demand, demand_xml, departures
-from strategies.params import DEFAULT, Params
-from strategies.plan import LANES
+from mergeproof.scenarios.experiment.observe import VARIABLES
+from mergeproof.scenarios.experiment.ssm import conflicts, ssm_options
+from mergeproof.scenarios.experiment.totals import Outcome, total_delay
+from mergeproof.scenarios.network import Geometry, build_network, geometry
+from mergeproof.scenarios.replay import sumo_options
+from mergeproof.scenarios.traffic import Demand, demand_xml, departures
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.plan import LANES
 
 STRATEGIES = ("none", "preemptive")
 DRAIN = 120.0  # s at most simulated after the last departure so measured vehicles finish

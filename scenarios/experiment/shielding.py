@@ -23,11 +23,11 @@ from __future__ import annotations
 from bisect import bisect_left
 from dataclasses import dataclass
 
-from scenarios.experiment.observe import LaneRows
-from scenarios.replay_sumo import SPEED, Results
-from strategies.arith import FLOAT
-from strategies.params import Params
-from strategies.shield import command_lane, inv, reach_gap, safe_step
+from mergeproof.scenarios.experiment.observe import LaneRows
+from mergeproof.scenarios.replay_sumo import SPEED, Results
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.params import Params
+from mergeproof.strategies.shield import command_lane, inv, reach_gap, safe_step
 
 EPS = 1e-6  # m: the far filter skips a vehicle only this far beyond reach_gap (float rounding)
 

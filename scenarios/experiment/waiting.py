@@ -14,14 +14,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from scenarios.experiment.observe import LaneRows
-from scenarios.replay_sumo import SPEED, Results
-from strategies.arith import FLOAT
-from strategies.controllers import fallback
-from strategies.state import Vehicle
+from mergeproof.scenarios.experiment.observe import LaneRows
+from mergeproof.scenarios.replay_sumo import SPEED, Results
+from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.controllers import fallback
+from mergeproof.strategies.state import Vehicle
 
 if TYPE_CHECKING:
-    from scenarios.experiment.driver import Preemptive
+    from mergeproof.scenarios.experiment.driver import Preemptive
 
 
 def wait(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:

@@ -6,11 +6,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import z3
-
-from strategies.arith import Num
-from strategies.domain import Domain, conditions
-from strategies.params import DEFAULT, Params
-from strategies.state import Neighbourhood, Vehicle
+from mergeproof.strategies.arith import Num
+from mergeproof.strategies.domain import Domain, conditions
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.state import Neighbourhood, Vehicle
 
 from .symbolic import SymArith
 

@@ -15,10 +15,9 @@ import time
 from collections.abc import Iterator
 
 import z3
-
-from strategies.controllers import PLAN_CHECK, decide_or_fallback, fallback
-from strategies.params import DEFAULT, Params
-from strategies.plan import Plan, VehiclePlan
+from mergeproof.strategies.controllers import PLAN_CHECK, decide_or_fallback, fallback
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.plan import Plan, VehiclePlan
 
 from ..search import (
     RLIMIT_PER_MS,

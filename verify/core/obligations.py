@@ -30,12 +30,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from strategies.arith import Arith, Bool, Num
-from strategies.kinematics import Trajectory
-from strategies.params import Params
-from strategies.plan import Plan, VehiclePlan
-from strategies.shield import room_ok
-from strategies.state import Neighbourhood
+from mergeproof.strategies.arith import Arith, Bool, Num
+from mergeproof.strategies.kinematics import Trajectory
+from mergeproof.strategies.params import Params
+from mergeproof.strategies.plan import Plan, VehiclePlan
+from mergeproof.strategies.shield import room_ok
+from mergeproof.strategies.state import Neighbourhood
 
 OBLIGATIONS = ("gap.merge", "gap.lane_change", "gap.continuous", "actuation", "speed", "lane.end",
                "defined", "coverage", "vacuity", "shield", "merge.proved")

@@ -42,11 +42,10 @@ import time
 from fractions import Fraction
 
 import z3
-
-from strategies.kinematics import MAX_SEGMENTS, Piece, Trajectory, gap_ge, windows
-from strategies.params import DEFAULT, Params
-from strategies.safety import check_spacing
-from strategies.shield import room_coeffs, room_distance, room_ge, room_ok
+from mergeproof.strategies.kinematics import MAX_SEGMENTS, Piece, Trajectory, gap_ge, windows
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.safety import check_spacing
+from mergeproof.strategies.shield import room_coeffs, room_distance, room_ge, room_ok
 
 from .obligations import position_at, speed_at
 from .shield import Claim, Lemma, discharge, quad_fact

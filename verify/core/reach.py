@@ -19,10 +19,9 @@ from collections.abc import Callable
 from fractions import Fraction
 
 import z3
-
-from strategies import shield as sh
-from strategies.arith import Arith, ExactArith, Num
-from strategies.params import DEFAULT, Params
+from mergeproof.strategies import shield as sh
+from mergeproof.strategies.arith import Arith, ExactArith, Num
+from mergeproof.strategies.params import DEFAULT, Params
 
 from .symbolic import SymArith
 

@@ -12,16 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
-from strategies.accept import accept
-from strategies.arith import ExactArith, Num, Undecided, Undefined
-from strategies.cases import Ctx, Infeasible, plan_for
-from strategies.controllers import decide_or_fallback, plan
-from strategies.kinematics import min_gap, windows
-from strategies.params import Params
-from strategies.plan import Plan, VehiclePlan
-from strategies.safety import conditions
-from strategies.shield import room_coeffs, room_distance
-from strategies.state import MergeState, Neighbourhood, candidates
+from mergeproof.strategies.accept import accept
+from mergeproof.strategies.arith import ExactArith, Num, Undecided, Undefined
+from mergeproof.strategies.cases import Ctx, Infeasible, plan_for
+from mergeproof.strategies.controllers import decide_or_fallback, plan
+from mergeproof.strategies.kinematics import min_gap, windows
+from mergeproof.strategies.params import Params
+from mergeproof.strategies.plan import Plan, VehiclePlan
+from mergeproof.strategies.safety import conditions
+from mergeproof.strategies.shield import room_coeffs, room_distance
+from mergeproof.strategies.state import MergeState, Neighbourhood, candidates
 
 from .domain import Domain, Shape
 from .domain import neighbourhood as domain_neighbourhood

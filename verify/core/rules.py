@@ -28,13 +28,12 @@ from fractions import Fraction
 from typing import Protocol
 
 import z3
-
-from strategies.arith import ExactArith
-from strategies.kinematics import Piece, common, gap_ge
-from strategies.params import Params
-from strategies.plan import Plan, VehiclePlan
-from strategies.safety import check_spacing, horizon, pair_interval
-from strategies.shield import room_ge
+from mergeproof.strategies.arith import ExactArith
+from mergeproof.strategies.kinematics import Piece, common, gap_ge
+from mergeproof.strategies.params import Params
+from mergeproof.strategies.plan import Plan, VehiclePlan
+from mergeproof.strategies.safety import check_spacing, horizon, pair_interval
+from mergeproof.strategies.shield import room_ge
 
 from . import recheck
 from .domain import Domain, Shape

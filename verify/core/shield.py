@@ -33,12 +33,11 @@ from fractions import Fraction
 from itertools import product
 
 import z3
-
-from strategies import shield as sh
-from strategies.arith import ExactArith, Undecided
-from strategies.kinematics import Piece
-from strategies.params import DEFAULT, Params
-from strategies.shield import SOUND, Rule
+from mergeproof.strategies import shield as sh
+from mergeproof.strategies.arith import ExactArith, Undecided
+from mergeproof.strategies.kinematics import Piece
+from mergeproof.strategies.params import DEFAULT, Params
+from mergeproof.strategies.shield import SOUND, Rule
 
 from .symbolic import SymArith, explore
 

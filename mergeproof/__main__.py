@@ -1,0 +1,5 @@
+"""``python -m mergeproof``: the same as the ``mergeproof`` command."""
+
+from mergeproof.verify.cli import main
+
+raise SystemExit(main())
