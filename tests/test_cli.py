@@ -227,3 +227,28 @@ def test_verb_dispatch_passes_args(monkeypatch: pytest.MonkeyPatch) -> None:
     assert main(["corners", "--max", "3", "--seed", "7", "--out", "x"]) == 1
     (args,) = seen
     assert (args.controller, args.max, args.seed, args.out, args.json) == ("reference", 3, 7, "x", False)
+
+
+@pytest.mark.parametrize("spelling", ["a.json", "./a.json", "sub/../a.json", "ABS"])
+def test_replay_json_one_file_argument_is_one_object_however_spelt(
+    spelling: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    a = _good_scenario(tmp_path, "a")
+    (tmp_path / "sub").mkdir()
+    monkeypatch.chdir(tmp_path)
+    _fake_replay(monkeypatch, {"a": "safe"})
+    assert main(["replay", "--json", str(a) if spelling == "ABS" else spelling]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert isinstance(doc, dict) and doc["scenario"] == "a"
+
+
+@pytest.mark.parametrize("argv", [["."], ["./"], ["a.json", "a.json"], ["a.json", "./a.json"]])
+def test_replay_json_directory_or_several_arguments_is_a_list(
+    argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _good_scenario(tmp_path, "a")  # a directory holding one file: still a list
+    monkeypatch.chdir(tmp_path)
+    _fake_replay(monkeypatch, {"a": "safe"})
+    assert main(["replay", "--json", *argv]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert isinstance(doc, list) and [d["scenario"] for d in doc] == ["a"]

@@ -7,6 +7,8 @@ libsumo is imported inside ``run``, so that loading the CLI never pays for it.
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 from typing import Any, TextIO
 
@@ -35,17 +37,26 @@ PROGRESS_THRESHOLD = 5
 
 
 class _Progress:
-    """A one-line progress bar on stderr, only for a person watching a long replay."""
+    """Progress of a long replay on stderr: a one-line bar for a person at a terminal, one
+    plain line per file for a log (a ``\r`` bar is unreadable there)."""
 
     def __init__(self, stream: TextIO, width: int = 30) -> None:
         self.stream = stream
         self.width = width
+        self.tty = stream.isatty()
 
-    def __call__(self, done: int, total: int) -> None:
-        filled = self.width * done // max(total, 1)
-        self.stream.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {done}/{total}")
-        if done >= total:
-            self.stream.write("\n")
+    def __call__(self, done: int, total: int, path: str = "", result: dict[str, Any] | None = None) -> None:
+        if self.tty:
+            filled = self.width * done // max(total, 1)
+            self.stream.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {done}/{total}")
+            if done >= total:
+                self.stream.write("\n")
+        else:
+            res = result or {}
+            name = str(res.get("scenario") or path)
+            # A scenario name is free text: a newline in it must not break the log's lines.
+            shown = name if name.isprintable() else json.dumps(name)
+            self.stream.write(f"replay {done}/{total} {shown} {res.get('verdict', '?')}\n")
         self.stream.flush()
 
 
@@ -60,10 +71,13 @@ def run(args: argparse.Namespace) -> int:
     from mergeproof.scenarios.replay import replay_files
     from mergeproof.scenarios.scenario import load
 
+    # The --json shape follows the argument list alone, however a path is spelt: exactly
+    # one argument that is a file gives one object; a directory or several arguments, a list.
+    single = len(args.paths) == 1 and os.path.isfile(args.paths[0])
     files = collect(args.paths)
     # Validate every file before simulating any: a broken file means nothing is simulated.
     scenarios = [load(f) for f in files]
-    many = len(files) > PROGRESS_THRESHOLD and sys.stderr.isatty()
+    many = len(files) > PROGRESS_THRESHOLD
     results: list[dict[str, Any]] = replay_files(
         files, args.controller, _Progress(sys.stderr) if many else None
     )
@@ -85,8 +99,6 @@ def run(args: argparse.Namespace) -> int:
 
     if args.json:
         docs = [{k: r[k] for k in REPLAY_KEYS} for r in results]
-        # One file named directly gives one object; anything that may expand to several, a list.
-        single = len(args.paths) == 1 and len(files) == 1 and files[0] == args.paths[0]
         print_json(docs[0] if single else docs)
     else:
         sys.stdout.write("".join(line + "\n" for line in lines))
