@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from mergeproof.scenarios.errors import InputError
@@ -32,3 +33,20 @@ def collect(paths: list[str]) -> list[str]:
                 seen.add(key)
                 out.append(str(p))
     return out
+
+
+def output_dir(raw: str, option: str = "--out") -> Path:
+    """``raw`` as a directory that files can be written into, checked before any work is
+    done so that a long search never ends in an unusable place.  Nothing is created here:
+    a run that fails later leaves no empty directory behind."""
+    path = Path(raw)
+    if path.exists() and not path.is_dir():
+        raise InputError(option, raw, "must be a directory, not an existing file")
+    probe = path.absolute()
+    while not probe.exists() and probe != probe.parent:  # the nearest existing ancestor
+        probe = probe.parent
+    if not probe.is_dir():
+        raise InputError(option, raw, f"cannot create a directory under {probe} (not a directory)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(option, raw, f"{probe} is not writable")
+    return path

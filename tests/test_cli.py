@@ -252,3 +252,75 @@ def test_replay_json_directory_or_several_arguments_is_a_list(
     assert main(["replay", "--json", *argv]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert isinstance(doc, list) and [d["scenario"] for d in doc] == ["a"]
+
+
+def test_version(capsys: pytest.CaptureFixture[str]) -> None:
+    import mergeproof
+
+    assert main(["--version"]) == 0
+    out = capsys.readouterr().out
+    assert out == f"mergeproof {mergeproof.__version__}\n" and out.count(".") >= 2
+
+
+HELP_DEFAULTS = {
+    "check": ["--seed", "default: 0", "--shapes", "default: all"],
+    "prove": ["default: reference", "default: every case", "default: every obligation", "default: all"],
+    "corners": ["default: reference", "default: mergeproof-out/corners/CONTROLLER", "default: 3",
+                "default: 0", "default: all"],
+    "replay": ["default: reference"],
+    "fuzz": ["default: reference", "default: 300", "default: 0", "default: mergeproof-out/fuzz/CONTROLLER"],
+    "reproduce": ["default: 3, 1 with --quick", "default: 0.2"],
+}
+
+
+@pytest.mark.parametrize("verb", VERBS)
+def test_help_lists_every_valid_id_and_every_default(
+    verb: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mergeproof.strategies.cases import CASE_IDS
+    from mergeproof.verify.cli import CONTROLLERS, PLANNING_CONTROLLERS
+    from mergeproof.verify.core.obligations import OBLIGATIONS
+
+    monkeypatch.setenv("COLUMNS", "2000")  # argparse wraps at hyphens too
+    assert main([verb, "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for expected in HELP_DEFAULTS[verb]:
+        assert expected in text, expected
+    if verb in ("prove", "corners", "fuzz"):
+        assert f"controller id: {', '.join(PLANNING_CONTROLLERS)} (default: reference)" in text
+    if verb == "replay":
+        assert f"controller id: {', '.join(CONTROLLERS)} (default: reference)" in text
+    if verb == "prove":
+        assert ", ".join(CASE_IDS) in text and ", ".join(OBLIGATIONS) in text
+
+
+@pytest.mark.parametrize(
+    ("argv", "option"),
+    [
+        (["prove", "--case", "fallback", "--obligation", "gap.merge"], "--obligation"),
+        (["prove", "--case", "gap.accept", "--controller", "paper"], "--case"),
+        (["prove", "--shapes", "0-500"], "--shapes"),
+        (["corners", "--shapes", "63-98", "--controller", "paper"], "--shapes"),
+        (["corners", "--shapes", "99"], "--shapes"),
+        (["check", "--shapes", "120-130"], "--shapes"),
+    ],
+)
+def test_a_filter_that_selects_nothing_exits_2_before_any_work(
+    argv: list[str], option: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import mergeproof.verify.check as check
+    import mergeproof.verify.corners as corners
+    import mergeproof.verify.prove as prove
+
+    def work(*_: object, **__: object) -> None:
+        raise AssertionError("work started")
+
+    for module, name in ((prove, "prove"), (corners, "corners"), (check, "prove")):
+        monkeypatch.setattr(module, name, work)
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1
+    assert captured.err.startswith(f"mergeproof: error: {option}: ")
+    assert not any(tmp_path.iterdir())  # nothing written

@@ -57,9 +57,10 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     timings: dict[str, float] = {}
 
     from .core.domain import shapes
+    from .narrow import shape_range
 
     sel = getattr(args, "shapes", None)
-    todo = shapes()[sel[0]:sel[1] + 1] if sel else shapes()
+    todo, _, _ = shape_range(sel)  # a range past the last shape is bad input (exit 2)
     _say(f"[1/4] proving reference over the domain ({len(todo)} of {len(shapes())} shapes)")
     t0 = time.perf_counter()
     proof, _ = prove("reference", dom, progress=_bar("shapes"), shape_list=todo)

@@ -18,12 +18,19 @@ from mergeproof.scenarios.errors import InputError
 from mergeproof.strategies.cases import CASE_IDS
 from mergeproof.strategies.controllers import CONTROLLERS as PLANNERS
 
+from mergeproof import __version__
+
 from .core.obligations import OBLIGATIONS
 
 # `none` is SUMO's IDM + LC2013: it has no plan to prove or falsify.
 PLANNING_CONTROLLERS = PLANNERS
 CONTROLLERS = (*PLANNERS, "none")
 CASES = CASE_IDS
+#: Where ``corners`` and ``fuzz`` write by default: not ``reports/``, whose committed files
+#: only ``check`` regenerates.
+OUT_ROOT = "mergeproof-out"
+MAX_PER_KEY = 3  # corners: counterexamples per (obligation, path, traffic model)
+FUZZ_EXAMPLES = 300  # fuzz: Hypothesis examples per round
 
 
 def print_json(obj: object, out: TextIO | None = None) -> None:
@@ -74,10 +81,21 @@ def _dispatch(module: str) -> Callable[[argparse.Namespace], int]:
     return handler
 
 
+def _ids(ids: Sequence[str]) -> str:
+    return ", ".join(ids)
+
+
 def _add_controller(p: argparse.ArgumentParser, choices: tuple[str, ...] = CONTROLLERS) -> None:
     p.add_argument(
-        "--controller", choices=choices, default="reference", help="controller id (default: reference)"
+        "--controller", choices=choices, default="reference", metavar="C",
+        help=f"controller id: {_ids(choices)} (default: reference)",
     )
+
+
+def _add_shapes(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
+                   help=f"only neighbourhood shapes A..B (0-based, inclusive) of verify.core.domain.shapes() "
+                        f"(a partial run, labelled as such in {what}); default: all")
 
 
 def _add_json(p: argparse.ArgumentParser) -> None:
@@ -101,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Prove, falsify and replay a preemptive cooperative on-ramp merging strategy.",
         epilog="Exit codes: 0 all held, 1 something falls short, 2 bad input or usage.",
     )
+    parser.add_argument("--version", action="version", version=f"mergeproof {__version__}")
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
 
     p = verbs.add_parser(
@@ -111,17 +130,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_json(p)
     p.add_argument("--seed", type=_seed, default=0, help="seed for every random choice (default: 0)")
-    p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
-                   help="only neighbourhood shapes A..B of verify.core.domain.shapes() (a partial run, "
-                        "labelled as such in every report); default: all")
+    _add_shapes(p, "every report")
     p.set_defaults(handler=_dispatch("mergeproof.verify.check"))
 
     p = verbs.add_parser(
         "prove", help="discharge proof obligations", description="Discharge proof obligations (SPEC §3)."
     )
     _add_controller(p, PLANNING_CONTROLLERS)
-    p.add_argument("--case", choices=CASES, metavar="ID", help="only obligations of paths through this case")
-    p.add_argument("--obligation", choices=OBLIGATIONS, metavar="ID", help="only this obligation")
+    p.add_argument("--case", choices=CASES, metavar="ID",
+                   help=f"only the shapes and paths through this case: {_ids(CASES)} (default: every case)")
+    p.add_argument("--obligation", choices=OBLIGATIONS, metavar="ID",
+                   help=f"only this obligation: {_ids(OBLIGATIONS)} (default: every obligation)")
+    _add_shapes(p, "its report")
     _add_json(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.prove"))
 
@@ -131,9 +151,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Find diverse counterexamples and write each as a scenario file.",
     )
     _add_controller(p, PLANNING_CONTROLLERS)
-    p.add_argument("--out", metavar="DIR", help="directory for the scenario files")
-    p.add_argument("--max", type=_positive_int, metavar="N", help="at most N counterexamples")
+    p.add_argument("--out", metavar="DIR",
+                   help=f"directory for the scenario files (default: {OUT_ROOT}/corners/CONTROLLER)")
+    p.add_argument("--max", type=_positive_int, metavar="N", default=MAX_PER_KEY,
+                   help=f"at most N counterexamples per (obligation, path, traffic model) "
+                        f"(default: {MAX_PER_KEY})")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
+    _add_shapes(p, "its output")
     _add_json(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.corners"))
 
@@ -153,8 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Property-based search (Hypothesis) for unsafe states, shrunk, written as scenarios.",
     )
     _add_controller(p, PLANNING_CONTROLLERS)
-    p.add_argument("--examples", type=_positive_int, metavar="N", help="number of examples to try")
+    p.add_argument("--examples", type=_positive_int, metavar="N", default=FUZZ_EXAMPLES,
+                   help=f"examples to try in each search round (default: {FUZZ_EXAMPLES})")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
+    p.add_argument("--out", metavar="DIR",
+                   help=f"directory for the scenario files (default: {OUT_ROOT}/fuzz/CONTROLLER)")
     _add_json(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.fuzz"))
 
@@ -164,10 +191,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="The paper's experiment (section 4): 9 flow combinations, no control vs preemptive.",
     )
     p.add_argument("--quick", action="store_true", help="a short run for a smoke test")
-    p.add_argument("--seeds", type=_positive_int, metavar="K", help="number of random seeds per combination")
+    p.add_argument("--seeds", type=_positive_int, metavar="K",
+                   help="number of random seeds per combination (default: 3, 1 with --quick)")
     # Checked by the verb (scenarios.reproduce.truck_share): one line naming the option and its rule.
     p.add_argument("--truck-share", metavar="F", default=None,
-                   help="share of trucks (CAT) in the demand, in [0, 0.5] (default 0.2)")
+                   help="share of trucks (CAT) in the demand, in [0, 0.5] (default: 0.2)")
     _add_json(p)
     p.set_defaults(handler=_dispatch("mergeproof.scenarios.reproduce"))
     return parser

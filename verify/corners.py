@@ -264,24 +264,36 @@ def write_scenarios(rep: dict, out: Path) -> list[Path]:
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
-    from .cli import print_json
+    from mergeproof.scenarios.files import output_dir
+
+    from .cli import OUT_ROOT, print_json
+    from .narrow import select as selection
 
     def bar(i: int, n: int) -> None:
         if sys.stderr.isatty():
             print(f"\r  searching shape {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
+    # Both checked before the search: a bad --out or an empty --shapes must not cost one.
+    out = output_dir(args.out or f"{OUT_ROOT}/corners/{args.controller}")
+    sel = selection(args.controller, getattr(args, "shapes", None))
     t0 = time.perf_counter()
     dom = Domain()
-    found = corners(args.controller, args.max or 3, args.seed or 0, dom, progress=bar)
+    found = corners(args.controller, args.max, args.seed, dom, progress=bar, shape_list=list(sel.shapes))
     rep = report(args.controller, found, time.perf_counter() - t0, dom, DEFAULT)
-    out = Path(args.out or f"reports/corners/{args.controller}")
+    if sel.partial:
+        rep["domain"]["PARTIAL RUN"] = sel.describe()
     files = write_scenarios(rep, out)
+    where = f"{len(files)} counterexamples for {args.controller}, written to {out}/"
     if args.json:
         print_json(rep)
+        print(f"mergeproof corners: {where}", file=sys.stderr)
     else:
-        print(f"{len(files)} counterexamples for {args.controller}, written to {out}/")
+        if sel.partial:
+            print(f"PARTIAL RUN: {sel.describe()}")
+        print(where)
         for e in rep["obligations"]:
             name = e["counterexample"]["name"] if e.get("written", True) else f"(not written: {e['actions']})"
             print(f"  {e['id']:<16} {e['traffic']:<8} {' > '.join(e['path'])}  margin {e['margin']}  {name}")
         print(f"  braking model: {rep['braking_scenarios']}")
-    return 1 if files else 0
+    # A partial search that found nothing has not shown that there is nothing to find.
+    return 1 if files or sel.partial else 0

@@ -15,7 +15,6 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from fractions import Fraction
-from pathlib import Path
 
 from hypothesis import HealthCheck, Phase, given, seed, settings
 from hypothesis import strategies as st
@@ -127,11 +126,14 @@ def confirm(controller: str, shape: Shape, values: dict[str, Fraction], dom: Dom
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
-    from .cli import print_json
+    from mergeproof.scenarios.files import output_dir
+
+    from .cli import OUT_ROOT, print_json
 
     dom = Domain()
-    out = Path(getattr(args, "out", None) or f"reports/fuzz/{args.controller}")
-    found = search(args.controller, args.examples or 300, args.seed or 0, dom, DEFAULT)
+    # Checked before the search: a bad --out must not cost one.
+    out = output_dir(args.out or f"{OUT_ROOT}/fuzz/{args.controller}")
+    found = search(args.controller, args.examples, args.seed, dom, DEFAULT)
     files = []
     for f in found:
         if f["scenario"] is None:
@@ -144,9 +146,9 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
                     "counterexamples": [f["scenario"] or f["state"] for f in found],
                     "findings": [{"id": f["obligation"], "path": list(f["path"]), "traffic": f["traffic"],
                                   "written": f["scenario"] is not None, "note": f["note"]} for f in found]})
+        print(f"mergeproof fuzz: {len(files)} written to {out}/", file=sys.stderr)
     else:
-        where = f", {len(files)} written to {out}/" if found else ""
-        print(f"{len(found)} shrunk counterexamples for {args.controller}{where}")
+        print(f"{len(found)} shrunk counterexamples for {args.controller}, {len(files)} written to {out}/")
         for f in found:
             name = f["scenario"]["name"] if f["scenario"] else f"(not written: {f['note']})"
             print(f"  {f['obligation']:<16} {f['traffic']:<8} {' > '.join(f['path'])}  {name}")

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 
 import z3
+from mergeproof.scenarios.errors import InputError
 from mergeproof.strategies.cases import CASE_IDS
 from mergeproof.strategies.controllers import decide_or_fallback
 from mergeproof.strategies.params import DEFAULT, Params
@@ -32,6 +33,7 @@ from .core.reach import prove_reach
 from .core.shield import prove_shield
 from .core.symbolic import PathResult
 from .counterexample import scenario, size
+from .narrow import reachable, select
 
 RANK = {"proved": 0, "unknown": 1, "counterexample": 2}
 
@@ -46,23 +48,30 @@ class ShapeResult:
     seconds: float = 0.0
 
 
-def prove_shape(job: tuple[str, Shape, Domain, Params, frozenset[str] | None, int]) -> ShapeResult:
-    controller, shape, dom, P, only, timeout_ms = job
+Job = tuple[str, Shape, Domain, Params, frozenset[str] | None, int, str | None]
+
+
+def prove_shape(job: Job) -> ShapeResult:
+    """One shape's findings; with a case (the job's last item) only its paths through it
+    are discharged (a path that failed to explore is always reported)."""
+    controller, shape, dom, P, only, timeout_ms, case = job
     fresh_context()
     t0 = time.perf_counter()
     solver, paths = explore_shape(controller, shape, dom, P, timeout_ms)
+    todo = [pr for pr in paths if case is None or pr.error is not None or case in pr.value.path]
     findings = list(discharge(controller, shape, dom, P, set(only) if only else None, timeout_ms,
-                              (solver, paths)))
+                              (solver, todo)))
     res = ShapeResult(shape, findings, len(paths), [repr(p.error) for p in paths if p.error is not None])
     res.seconds = time.perf_counter() - t0
     return res
 
 
-def _all_witnesses(controller: str, dom: Domain, P: Params, results: list[ShapeResult], timeout_ms: int
-                   ) -> None:
+def _all_witnesses(controller: str, dom: Domain, P: Params, results: list[ShapeResult], timeout_ms: int,
+                   case: str | None = None) -> None:
     """``vacuity`` needs one witness per case id, not one per shape: shapes are visited in
-    order, each explored again (cheap) only while it can still supply a missing case."""
-    reached = {c for r in results for f in r.findings for c in f.path}
+    order, each explored again (cheap) only while it can still supply a missing case.
+    With ``case`` only that case's witness is sought (the report shows no other)."""
+    reached = {c for r in results for f in r.findings for c in f.path if case in (None, c)}
     have: set[str] = set()
     for r in results:
         missing = reached - have
@@ -178,9 +187,12 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
     # merge.proved rests on every obligation of the merging paths: they are all checked.
     only = frozenset([obligation]) if obligation and obligation != "merge.proved" else None
     todo = for_controller(controller, shape_list)
+    if case:
+        # Only the shapes whose paths may pass through the case are explored at all.
+        todo = [s for s in todo if case in reachable(controller, s)]
     if obligation == "shield":
         todo = []  # not about any path: the shield's own proof only
-    jobs = [(controller, s, dom, P, only, timeout_ms) for s in todo]
+    jobs: list[Job] = [(controller, s, dom, P, only, timeout_ms, case) for s in todo]
     t0 = time.perf_counter()
     results: list[ShapeResult] = []
     if workers > 1:
@@ -195,10 +207,11 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
             if progress:
                 progress(i + 1, len(jobs))
     if only is None or "vacuity" in only:
-        _all_witnesses(controller, dom, P, results, timeout_ms)
+        _all_witnesses(controller, dom, P, results, timeout_ms, case)
     report = assemble(controller, dom, P, results, case, obligation, time.perf_counter() - t0)
-    if controller == "reference" and obligation is None:
-        # What carries the shape proofs to whole states (README, "Whole states").
+    if controller == "reference" and obligation is None and not case:
+        # What carries the shape proofs to whole states (README, "Whole states"); about every
+        # path at once, like coverage, so not part of a report about one case.
         report["lemmas"] = pair.prove_all(P)
     if obligation in (None, "merge.proved") and not case and shape_list is None:
         entry = merge_proved(report)
@@ -328,17 +341,31 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
         if sys.stderr.isatty():
             print(f"\r  proving shape {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
-    report, _ = prove(args.controller, case=args.case, obligation=args.obligation, progress=bar)
+    # Checked before any work: a filter that selects nothing exits 2 (``narrow.select``).
+    sel = select(args.controller, getattr(args, "shapes", None), args.case, args.obligation)
+    report, _ = prove(args.controller, case=args.case, obligation=args.obligation, progress=bar,
+                      shape_list=list(sel.shapes) if sel.partial else None)
+    if not report["obligations"]:
+        # What the structure allowed, the exploration did not find: still nothing to report.
+        opt, val = ("--obligation", args.obligation) if args.obligation else ("--case", args.case)
+        raise InputError(opt, str(val), f"selects nothing: no explored path of {args.controller} "
+                         f"has an instance of it{f' through {args.case}' if args.case else ''}")
+    if sel.partial:
+        report["domain"]["PARTIAL RUN"] = sel.describe()
     if args.json:
         print_json(report)
     else:
         print_text(report)
     lemmas_ok = all(e["status"] == "proved" for e in report.get("lemmas", []))
-    return 0 if report["summary"]["proved"] == len(report["obligations"]) and lemmas_ok else 1
+    # A partial run falls short however it went, as in ``mergeproof check``: it proves less.
+    held = report["summary"]["proved"] == len(report["obligations"]) and lemmas_ok and not sel.partial
+    return 0 if held else 1
 
 
 def print_text(report: dict) -> None:
     s = report["summary"]
+    if "PARTIAL RUN" in report["domain"]:
+        print(f"PARTIAL RUN: {report['domain']['PARTIAL RUN']}")
     print(f"controller {report['controller']}  z3 {report['z3']}  proved {s['proved']}  "
           f"counterexample {s['counterexample']}  unknown {s['unknown']}  {s['seconds']} s")
     for e in report["obligations"]:
