@@ -115,3 +115,38 @@ def test_paper_replay_of_a_braking_file_is_not_safe(written) -> None:
     assert paper["verdict"] in ("collision", "gap_violation"), paper
     (ref,) = replay_files([str(path)], "reference")
     assert ref["verdict"] in ("safe", "no_merge") and not ref["collisions"], ref
+
+
+@pytest.mark.parametrize("where", ["file", "under-file"])
+def test_corners_out_checked_before_the_search(where: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    import mergeproof.verify.corners as mod
+    from mergeproof.verify.cli import main
+
+    def search(*_: object, **__: object) -> None:
+        raise AssertionError("the search started")
+
+    monkeypatch.setattr(mod, "corners", search)
+    existing = tmp_path / "taken.json"
+    existing.write_text("{}")
+    out = existing if where == "file" else existing / "sub"
+    assert main(["corners", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1
+    assert captured.err.startswith(f"mergeproof: error: --out: {out}: ")
+    assert existing.read_text() == "{}"
+
+
+def test_corners_default_out_is_not_the_committed_reports(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from mergeproof.verify.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    # Shape 45 (R, p, p-1 all CAVs) is searched in well under a second; --shapes: a partial run.
+    assert main(["corners", "--controller", "paper", "--shapes", f"{SMALL}-{SMALL}", "--max", "1"]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith(f"PARTIAL RUN: only shapes {SMALL}-{SMALL} ")
+    assert "written to mergeproof-out/corners/paper/" in out
+    files = sorted((tmp_path / "mergeproof-out" / "corners" / "paper").glob("*.json"))
+    assert files and all(load(p).name == p.stem for p in files)
+    assert not (tmp_path / "reports").exists()

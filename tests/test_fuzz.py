@@ -59,3 +59,29 @@ def test_an_unconfirmed_violation_is_never_reported(braking_state) -> None:
     wrong = replace(v, path=("gap.ok",))  # not the path the exact run takes
     f = finding("paper", shape, values, wrong, Domain(), DEFAULT)
     assert not f["confirmed"] and f["scenario"] is None
+
+
+def test_fuzz_writes_where_it_is_told_and_never_into_reports(tmp_path, monkeypatch, capsys) -> None:
+    from mergeproof.verify.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    # One example per round is enough for paper to fail somewhere (and quick).
+    code = main(["fuzz", "--controller", "paper", "--examples", "1", "--out", "mine"])
+    out = capsys.readouterr().out
+    assert code == 1 and "written to mine/" in out
+    assert any((tmp_path / "mine").glob("*.json"))
+    assert main(["fuzz", "--controller", "paper", "--examples", "1"]) in (0, 1)
+    assert "written to mergeproof-out/fuzz/paper/" in capsys.readouterr().out
+    assert not (tmp_path / "reports").exists()
+
+
+def test_fuzz_out_checked_before_the_search(tmp_path, monkeypatch, capsys) -> None:
+    import mergeproof.verify.fuzz as mod
+    from mergeproof.verify.cli import main
+
+    monkeypatch.setattr(mod, "search", lambda *a, **k: pytest.fail("the search started"))
+    taken = tmp_path / "taken"
+    taken.write_text("x")
+    assert main(["fuzz", "--out", str(taken)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"mergeproof: error: --out: {taken}: ")
