@@ -8,13 +8,22 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from decimal import Decimal
 from pathlib import Path
 from typing import Any
 
 from mergeproof.scenarios.atomic import write_atomic
 from mergeproof.scenarios.errors import InputError
+from mergeproof.scenarios.files import read_text
 from mergeproof.scenarios.scenario_actions import Action, parse_actions
-from mergeproof.scenarios.scenario_check import Checker, NonFinite, fmt, no_duplicate_keys, type_name
+from mergeproof.scenarios.scenario_check import (
+    Checker,
+    NonFinite,
+    fmt,
+    no_duplicate_keys,
+    parse_int,
+    type_name,
+)
 from mergeproof.strategies.params import DEFAULT, OVERRIDABLE, TYPES, Params
 
 FORMAT = "mergeproof.scenario/1"
@@ -23,6 +32,7 @@ CONTROLLERS = ("paper", "reference", "none")
 VERDICTS = ("safe", "gap_violation", "collision", "no_merge", "diverged")
 DEFAULT_HORIZON = 40.0
 MAX_HORIZON = 3600.0
+MIN_STEP = 0.001  # s: SUMO counts time in whole milliseconds
 
 # SPEC §4 key order; dumps() writes keys in exactly this order.
 TOP_KEYS = ("format", "name", "description", "horizon", "target", "params", "vehicles", "expect")
@@ -96,6 +106,7 @@ def validate(obj: object, source: str) -> Scenario:
             raise chk.fail("horizon", f"must be > 0 and <= {fmt(MAX_HORIZON)} s, not {fmt(horizon)}")
 
     params = _params(chk, obj.get("params", {}))
+    _step(chk, params, horizon)
     world = DEFAULT.with_overrides(params)
     if "vehicles" not in obj:
         raise chk.fail("vehicles", "missing required field")
@@ -132,6 +143,26 @@ def _params(chk: Checker, raw: object) -> dict[str, float]:
     return out
 
 
+def _step(chk: Checker, params: dict[str, float], horizon: float) -> None:
+    """SUMO's step is a whole number of milliseconds, at least one; a run of the horizon
+    must hold at least one step."""
+    if "step" not in params:
+        if horizon < float(DEFAULT.step):
+            raise chk.fail("horizon", f"must be at least one step ({fmt(float(DEFAULT.step))} s), "
+                                      f"not {fmt(horizon)}")
+        return
+    step = params["step"]
+    if step < MIN_STEP:
+        raise chk.fail("params.step", f"must be at least {fmt(MIN_STEP)} s (SUMO's smallest step, 1 ms), "
+                                      f"not {step!r}")
+    # repr is the shortest decimal that reads back as this float: what the user wrote.
+    if (Decimal(repr(step)) * 1000) % 1:
+        raise chk.fail("params.step", f"must be a whole number of milliseconds (SUMO's step is in ms), "
+                                      f"not {step!r} s")
+    if step > horizon:
+        raise chk.fail("params.step", f"must not exceed the horizon ({fmt(horizon)} s), not {fmt(step)} s")
+
+
 def _lane_extent(world: Params, lane: str) -> tuple[float, float]:
     if lane == "ramp":
         return float(world.ramp_start), float(world.L_b)
@@ -152,7 +183,7 @@ def _vehicles(chk: Checker, raw: object, world: Params, horizon: float) -> tuple
             raise chk.fail(here, f"must be an object, not {type_name(item)}")
         if "id" not in item:
             raise chk.fail(f"{here}.id", "missing required field")
-        vid = chk.string(item["id"], f"{here}.id")
+        vid = chk.vehicle_id(item["id"], f"{here}.id")
         here = f"{here} (id {json.dumps(vid)})"
         if vid in seen:
             raise chk.fail(f"{here}.id", f"duplicate id (also vehicles[{seen[vid]}])")
@@ -231,24 +262,21 @@ def _expect(chk: Checker, raw: object) -> dict[str, str]:
 def loads(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario JSON text; ``source`` names it in errors."""
     try:
-        obj = json.loads(text, parse_constant=NonFinite, object_pairs_hook=no_duplicate_keys(source))
+        obj = json.loads(text, parse_constant=NonFinite, parse_int=parse_int,
+                         object_pairs_hook=no_duplicate_keys(source))
     except json.JSONDecodeError as exc:
         raise InputError(source, "<json>", f"{exc.msg} (line {exc.lineno}, column {exc.colno})") from None
     except RecursionError:
         raise InputError(source, "<json>", "nested too deeply") from None
+    except ValueError as exc:  # anything else json refuses to convert; one line, never a traceback
+        raise InputError(source, "<json>", str(exc)) from None
     return validate(obj, source)
 
 
 def load(path: str | Path) -> Scenario:
     """Read and validate one scenario file."""
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(source, "<file>", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise InputError(source, "<file>", f"cannot read: {exc.strerror or exc}") from None
-    return loads(text, source)
+    return loads(read_text(source), source)
 
 
 def _line(obj: object) -> str:

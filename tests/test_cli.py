@@ -324,3 +324,19 @@ def test_a_filter_that_selects_nothing_exits_2_before_any_work(
     assert captured.out == "" and captured.err.count("\n") == 1
     assert captured.err.startswith(f"mergeproof: error: {option}: ")
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_replay_bad_file_in_a_directory_after_good_ones(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for name in ("a", "b"):
+        _good_scenario(tmp_path, name)
+    bad = tmp_path / "z.json"  # sorted last: every file is validated before any is simulated
+    bad.write_text(json.dumps({"format": "mergeproof.scenario/1", "name": "z", "vehicles": [
+        {"id": "R 1", "type": "CAV", "lane": "ramp", "x": -50.0, "v": 15.0}]}))
+    calls = _fake_replay(monkeypatch, {"a": "safe", "b": "safe"})
+    assert main(["replay", str(tmp_path)]) == 2
+    captured = capsys.readouterr()
+    assert calls == [] and captured.out == ""
+    assert captured.err == (f'mergeproof: error: {bad}: vehicles[0].id: contains " ", which SUMO does not '
+                            "accept in a vehicle id (no spaces, control characters or any of |\\'\";,<>&)\n")

@@ -427,9 +427,8 @@ def test_not_utf8(tmp_path: Path) -> None:
 
 
 def test_vehicle_id_with_newline_stays_one_line() -> None:
-    obj = with_(("vehicles", 1, "id"), "o\n1")
-    obj["vehicles"][1]["v"] = -1.0
-    err = rejected(obj, 'vehicles[1] (id "o\\n1").v', "must be in")
+    # SUMO refuses the id itself (tests/test_scenario_check.py); the message stays one line.
+    err = rejected(with_(("vehicles", 1, "id"), "o\n1"), "vehicles[1].id", 'contains "\\n"')
     assert "\n" not in str(err)
 
 
@@ -453,7 +452,7 @@ def lane_vehicles(draw: st.DrawFn, lane: str, prefix: str, min_size: int) -> lis
         x = rear + gap + LENGTH[vtype]
         if x > end:
             break
-        v = draw(st.floats(0.0, V_MAX))
+        v = draw(st.floats(0.0, V_MAX, allow_subnormal=False))  # SUMO cannot read subnormals back
         out.append({"id": f"{prefix}{i}", "type": vtype, "lane": lane, "x": x, "v": v})
         rear = x
     if len(out) < min_size:
@@ -477,12 +476,13 @@ def scenario_docs(draw: st.DrawFn) -> dict[str, Any]:
     if draw(st.booleans()):
         doc["description"] = draw(st.text(max_size=30))
     if draw(st.booleans()):
-        doc["horizon"] = draw(st.floats(0.001, 3600.0))
+        doc["horizon"] = draw(st.floats(1.0, 3600.0))  # at least one step (<= 1 s here)
     if draw(st.booleans()):
         doc["target"] = draw(st.sampled_from([v["id"] for v in vehicles if v["lane"] == "ramp"]))
     if draw(st.booleans()):
         doc["params"] = draw(
-            st.fixed_dictionaries({}, optional={"S_safe": st.floats(0.1, 5.0), "step": st.floats(0.01, 1.0)})
+            st.fixed_dictionaries({}, optional={"S_safe": st.floats(0.1, 5.0),
+                                     "step": st.integers(10, 1000).map(lambda ms: ms / 1000)})
         )
     if draw(st.booleans()):
         doc["expect"] = draw(
