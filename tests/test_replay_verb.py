@@ -78,3 +78,13 @@ def test_replay_of_many_files_writes_one_plain_line_per_file_to_a_log(tmp_path: 
     assert proc.returncode == 0, proc.stderr
     assert "\r" not in proc.stderr
     assert proc.stderr.splitlines() == [f"replay {i}/{COPIES} lc-direct-gap-ok safe" for i in range(1, 7)]
+
+
+def test_a_file_name_that_is_not_utf8_is_printed_not_fatal(tmp_path: Path) -> None:
+    name = os.fsdecode(b"\xff.json")  # a lone surrogate in Python's view of the name
+    shutil.copy(CORPUS_FILE, tmp_path / name)
+    env = {**_env(), "PYTHONIOENCODING": "utf-8"}  # stdout strict: the surrogate cannot be encoded
+    proc = subprocess.run([sys.executable, "-m", "mergeproof", "replay", str(tmp_path)], capture_output=True,
+                          timeout=DEADLINE, env=env, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(b"lc-direct-gap-ok  " + os.fsencode(tmp_path) + b"/\xff.json  safe  ")

@@ -208,6 +208,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:
         # argparse exits 0 for --help and 2 for usage errors; return the code instead.
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    if getattr(sys.stdout, "errors", None) == "strict" and hasattr(sys.stdout, "reconfigure"):
+        # A file name that is not valid UTF-8 reaches us as lone surrogates: print its own
+        # bytes rather than fail after the work is done and lose its results.
+        sys.stdout.reconfigure(errors="surrogateescape")
     try:
         return args.handler(args)
     except InputError as exc:
