@@ -49,6 +49,12 @@ class Metrics:
     divergence: float = 0.0
     lane_failures: set[str] = field(default_factory=set)
     merge: tuple[float, float] | None = None
+    # For the text report only (not SPEC §5): where each collision and each violation
+    # episode began, (lane index or SUMO lane id, x); who and when the largest divergence;
+    # when each lane failure was first seen.
+    places: dict[tuple[str, str, float | None], tuple[int | str, float | None]] = field(default_factory=dict)
+    divergence_at: tuple[str, float] | None = None
+    lane_failed_at: dict[str, float] = field(default_factory=dict)
 
     def measure(self, k: int, t: float, res: Results, tracks: dict[str, Track]) -> None:
         """Take step ``k`` (time ``t``) of the results ``res`` under the plan ``tracks``."""
@@ -72,9 +78,11 @@ class Metrics:
                 d = x - tr.px[k - tr.k0]
                 if d > div or -d > div:
                     div = abs(d)
+                    self.divergence_at = (vid, t)
                 # At the decision instant itself a lane change cannot have happened yet.
                 if li != (tr.li_to if k >= tr.k_switch else tr.li_from) and k > tr.k0:
                     self.lane_failures.add(vid)
+                    self.lane_failed_at.setdefault(vid, t)
         self.divergence = div
         if self.merge is None:
             r = res.get(self.target)
@@ -96,7 +104,7 @@ class Metrics:
         lengths, s_safe = self.lengths, self.s_safe
         best = self.min_gap[0] if self.min_gap is not None else float("inf")
         now: list[tuple[str, str]] = []
-        for row in rows:
+        for li, row in enumerate(rows):
             if len(row) < 2:
                 continue
             row.sort()
@@ -112,6 +120,7 @@ class Metrics:
                     ep = self.open_viol.get(key)
                     if ep is None:
                         self.open_viol[key] = [t, gap, t]
+                        self.places[(lead, f, rounded(t))] = (li, xf)
                     elif gap < ep[1]:
                         ep[1], ep[2] = gap, t
                 xf, f = xl, lead
@@ -125,7 +134,8 @@ class Metrics:
             key = frozenset((c.collider, c.victim))
             if key not in self.seen_collisions:
                 self.seen_collisions.add(key)
-                lane = geo.from_sumo(c.lane, c.pos)[0] if c.lane in self.lane_map else c.lane
+                lane, x = geo.from_sumo(c.lane, c.pos) if c.lane in self.lane_map else (c.lane, None)
+                self.places[(c.collider, c.victim, None)] = (lane, x)
                 row = {"time": rounded(t), "collider": c.collider, "victim": c.victim, "lane": lane}
                 self.collisions.append(row)
 

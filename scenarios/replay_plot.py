@@ -16,8 +16,10 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from mergeproof.scenarios.errors import InputError
 from mergeproof.scenarios.network import geometry
 from mergeproof.scenarios.replay_export import Recording, file_stem
+from mergeproof.scenarios.scenario import Scenario
 from mergeproof.strategies.plan import LANES
 
 PANELS = ("inner", "outer", "ramp")  # top to bottom, as the lanes lie on the road
@@ -178,3 +180,20 @@ def plot_paths(out: str, names: list[str]) -> list[str]:
     p = Path(out)
     suffix = p.suffix or ".png"
     return [str(p.with_name(f"{p.stem if p.suffix else p.name}-{file_stem(n)}{suffix}")) for n in names]
+
+
+def check_plot_out(out: str, scenarios: list[Scenario]) -> list[str]:
+    """Before anything is simulated: where each scenario's diagram goes (``plot_paths``),
+    refusing a directory, a name not ending in ``.png`` and two scenarios on one file."""
+    if Path(out).is_dir():
+        raise InputError(out, "--plot", "must be a file name ending in .png, not a directory")
+    if Path(out).suffix.lower() != ".png":
+        raise InputError(out, "--plot", "must end in .png (the diagram is a PNG image)")
+    paths = plot_paths(out, [scn.name for scn in scenarios])
+    seen: dict[str, str] = {}
+    for scn, path in zip(scenarios, paths, strict=True):
+        if path in seen:
+            raise InputError(scn.source, "name", f"plots to {path}, as {seen[path]} does: "
+                             "names must differ to plot several scenarios")
+        seen[path] = scn.source
+    return paths

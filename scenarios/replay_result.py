@@ -6,6 +6,7 @@ from typing import Any
 
 from mergeproof.scenarios.replay_metrics import Metrics, rounded
 from mergeproof.scenarios.scenario import Scenario
+from mergeproof.strategies.plan import LANES
 
 FORMAT = "mergeproof.replay/1"
 DIVERGENCE_LIMIT = 0.05  # m, SPEC §5 verdict "diverged"
@@ -58,4 +59,34 @@ def result(
         "plan_divergence_m": rounded(m.divergence),
         "decisions": decisions,
         "shield": shield,
+    }
+
+
+def explain(m: Metrics, told: list[dict[str, Any]]) -> dict[str, Any]:
+    """What the text report of a replay needs beyond SPEC §5 (``--json`` leaves it out):
+    ``decisions`` one entry per SPEC decision (feasible, the cooperative vehicle, the
+    planned merge instant, the controller's note); ``collisions`` / ``gap_violations``
+    the place (lane, x) of each SPEC entry, in the same order; ``divergence`` who and
+    when the largest plan divergence; ``lane_failures`` when each was first seen;
+    ``target`` R's last lane, x and speed (None for all three once it has left)."""
+
+    def place(key: tuple[str, str, float | None]) -> dict[str, Any]:
+        lane, x = m.places.get(key, (None, None))
+        return {"lane": LANES[lane] if isinstance(lane, int) else lane, "x": rounded(x)}
+
+    end: dict[str, Any] = {"lane": None, "x": None, "v": None}
+    for li, row in enumerate(m.rows):
+        for x, vid in row:
+            if vid == m.target:
+                end = {"lane": LANES[li], "x": rounded(x), "v": rounded(m.prev_v.get(vid))}
+    div = None if m.divergence_at is None else {
+        "vehicle": m.divergence_at[0], "time": rounded(m.divergence_at[1]), "value": rounded(m.divergence)}
+    return {
+        "decisions": told,
+        "collisions": [place((c["collider"], c["victim"], None)) for c in m.collisions],
+        "gap_violations": [place((v["leader"], v["follower"], v["time"])) for v in m.violations],
+        "divergence": div,
+        "lane_failures": [{"vehicle": vid, "time": rounded(t)} for vid, t in
+                          sorted(m.lane_failed_at.items(), key=lambda kv: (kv[1], kv[0]))],
+        "target": end,
     }

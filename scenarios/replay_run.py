@@ -16,7 +16,7 @@ from typing import Any
 
 from mergeproof.scenarios.network import Geometry, build_network, float_at_most, geometry
 from mergeproof.scenarios.replay_metrics import Metrics, rounded
-from mergeproof.scenarios.replay_result import result
+from mergeproof.scenarios.replay_result import explain, result
 from mergeproof.scenarios.replay_script import Scripts
 from mergeproof.scenarios.replay_shield import Shield
 from mergeproof.scenarios.replay_sumo import (
@@ -131,6 +131,7 @@ class _Run:
         self.path: list[str] = []
         self.named: list[tuple[str, ...]] = []  # what ``path`` names, once per run of equal ones
         self.taken: list[dict[str, Any]] = []  # SPEC §5 ``decisions``: every decision, in order
+        self.told: list[dict[str, Any]] = []  # what each of them said beyond its path (not SPEC)
         self.tracks: dict[str, Track] = {}
         self.replan_at: float | None = None
         self.pending: list[Track] = []  # lane changes requested, not yet confirmed
@@ -210,6 +211,9 @@ class _Run:
             plan = decide(state, self.controller, self.P)
         self.taken.append({"t": rounded(k * self.dt), "vehicle": self.scn.target, "path": list(plan.path),
                            "in_domain": in_domain(state, self.P)})
+        merge = None if plan.merge_time is None else rounded(k * self.dt + float(plan.merge_time))
+        self.told.append({"feasible": plan.feasible, "coop": plan.coop, "merge_time": merge,
+                          "note": plan.note})
         return plan
 
     def abort(self, k: int) -> None:
@@ -304,4 +308,6 @@ class _Run:
                 else:
                     self.adopt(self.decide_now(k), k)
         m.finish()
-        return result(scn, self.controller, self.path, m, self.taken, shield.log if shield else [])
+        out = result(scn, self.controller, self.path, m, self.taken, shield.log if shield else [])
+        out["explain"] = explain(m, self.told)
+        return out

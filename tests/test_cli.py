@@ -168,7 +168,10 @@ def test_replay_text_output_and_exit_codes(
     out = capsys.readouterr().out.splitlines()
     assert out == [
         f"a  {a}  safe  min_gap=1.31m",
+        "    path: lc.direct → gap.ok",
         f"b  {b}  collision  min_gap=1.31m  (expected collision: ok)",
+        "    path: lc.direct → gap.ok",
+        "summary: 2 files: 1 safe, 1 collision; expect met 1 of 1, 0 mismatches; 0 falling short",
     ]
     # For reference b has no expectation, so its collision falls short.
     assert main(["replay", str(tmp_path)]) == 1

@@ -78,3 +78,93 @@ def test_replay_of_many_files_writes_one_plain_line_per_file_to_a_log(tmp_path: 
     assert proc.returncode == 0, proc.stderr
     assert "\r" not in proc.stderr
     assert proc.stderr.splitlines() == [f"replay {i}/{COPIES} lc-direct-gap-ok safe" for i in range(1, 7)]
+
+
+# The text report (issue 11, "scenarios you can look at"), from real replays in-process.
+
+FALLBACK_FILE = CORPUS_FILE.parent / "fallback.json"  # reference: fallback, then ramp.adjust at 1 s
+
+
+def _main(argv: list[str]) -> int:
+    from mergeproof.verify.cli import main
+
+    return main(argv)
+
+
+def _short_horizon(tmp_path: Path) -> Path:
+    """fallback.json cut at 3 s: R has its plan from t = 1 s but merges only at 10.6 s."""
+    import json
+
+    doc = json.loads(FALLBACK_FILE.read_text())
+    doc.update(name="fallback-short", horizon=3.0)
+    doc.pop("expect", None)
+    path = tmp_path / "short.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_text_names_the_first_collision_and_violation_and_ends_in_a_summary(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert _main(["replay", "--controller", "paper", str(CORPUS_FILE)]) == 0  # expects its collision
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("lc-direct-gap-ok  ") and "(expected collision: ok)" in out[0]
+    assert "    path: lc.direct → gap.ok" in out
+    assert "    first collision: qp1 into p at t = 8.30 s, inner lane at x = 58.6 m" in out
+    assert any(ln.startswith("    first gap violation: qp1 behind p from t = 7.60 s, inner lane at x = ")
+               for ln in out)
+    assert out[-1] == "summary: 1 file: 1 collision; expect met 1 of 1, 0 mismatches; 0 falling short"
+
+
+def test_text_says_why_r_did_not_merge_and_explain_lists_every_decision(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    import json
+
+    short = _short_horizon(tmp_path)
+    assert _main(["replay", "--json", str(short)]) == 1
+    decisions = json.loads(capsys.readouterr().out)["decisions"]
+    assert [d["path"] for d in decisions] == [["fallback"], ["ramp.adjust"]]
+    assert _main(["replay", "--explain", str(short)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    reason = next(ln for ln in out if ln.startswith("    no merge: "))
+    assert "the last plan merges at t = 10.57 s, after the horizon (3 s)" in reason
+    assert "at the horizon it is in the ramp lane at x = " in reason
+    trace = out[out.index("    decisions (2):") + 1:][:2]
+    assert trace[0].startswith("      t = 0.00 s  R  fallback  (no adoptable plan")
+    assert trace[1].startswith("      t = 1.00 s  R  ramp.adjust  (cooperative vehicle ")
+    assert out[-1].endswith("1 falling short")
+    # Uncontrolled, nobody decides: the reason says so.
+    assert _main(["replay", "--controller", "none", str(short)]) == 1
+    assert "no controller decides" in capsys.readouterr().out
+
+
+def test_export_and_plot_from_the_command_line_keep_json_clean(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    import json
+
+    out_dir, png = tmp_path / "view", tmp_path / "view" / "run.png"
+    assert _main(["replay", "--json", "--export", str(out_dir), "--plot", str(png), str(CORPUS_FILE)]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["verdict"] == "safe"  # stdout is the SPEC object alone
+    assert f"exported {CORPUS_FILE}" in captured.err and f"plotted {CORPUS_FILE}" in captured.err
+    assert (out_dir / "lc-direct-gap-ok.sumocfg").is_file() and (out_dir / "README.txt").is_file()
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_view_targets_exit_2_before_anything_is_simulated(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    taken = tmp_path / "taken"
+    taken.write_text("")
+    assert _main(["replay", "--export", str(taken), str(CORPUS_FILE)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{taken}: --export: must be a directory" in err
+    assert _main(["replay", "--plot", str(tmp_path / "x.jpg"), str(CORPUS_FILE)]) == 2
+    assert "--plot: must end in .png" in capsys.readouterr().err
+    twin = tmp_path / "twin.json"
+    twin.write_text(CORPUS_FILE.read_text())
+    assert _main(["replay", "--plot", str(tmp_path / "p.png"), str(CORPUS_FILE), str(twin)]) == 2
+    assert "names must differ" in capsys.readouterr().err
+    assert not list(tmp_path.glob("*.png")) and not (tmp_path / "p-lc-direct-gap-ok.png").exists()

@@ -145,6 +145,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("paths", nargs="+", metavar="FILE_OR_DIR", help="scenario file or directory")
     _add_controller(p)
     _add_json(p)
+    p.add_argument("--explain", action="store_true",
+                   help="also print every decision (time, vehicle, path or reason) and shield intervention")
+    p.add_argument("--export", metavar="DIR",
+                   help="also write each scenario as a SUMO configuration sumo-gui opens: DIR/NAME.sumocfg "
+                        "(NAME: the scenario's name), its network, vehicle types, the recorded run, the "
+                        "plans and DIR/README.txt on what it reproduces")
+    p.add_argument("--plot", metavar="OUT.png",
+                   help="also draw the time-position-speed diagram; with several scenarios one PNG each, "
+                        "OUT-NAME.png")
     p.set_defaults(handler=_dispatch("mergeproof.verify.replay_verb"))
 
     p = verbs.add_parser(
