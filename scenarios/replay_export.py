@@ -69,11 +69,14 @@ What it does not reproduce
   speeds shown are SUMO's departure defaults (the device sets no departure speed);
   from the first step on they are the recorded ones, and that jump makes SUMO warn of
   emergency braking in the first step.  SUMO places each vehicle on its lane by
-  coordinates, within 0.1 mm of the record.  The planned trajectories are not drawn
-  in sumo-gui: compare them as data with the executed ones (same format, e.g. with
-  SUMO's tools/plot_trajectories.py); where the runtime shield handed a plan back,
-  the plan file still holds it until the next decision.
+  coordinates, within 1 mm of the record.  The planned trajectories are not drawn
+  in sumo-gui: compare them as data with the executed ones (same format), e.g.
+      python $SUMO_HOME/tools/plot_trajectories.py NAME.plan.fcd.xml \\
+          NAME.replay.fcd.xml -t td -o NAME-td.png
+  Where the runtime shield handed a plan back, the plan file still holds it until
+  the next decision.
 """
+
 
 @dataclass
 class Recording:
@@ -191,7 +194,8 @@ class _Places:
         self.geomhelper = sumolib.geomhelper
         self.cache: dict[str, tuple[Any, float]] = {}
 
-    def xy(self, lane_id: str, pos: float) -> tuple[float, float]:
+    def xy(self, lane_id: str, pos: float) -> tuple[float, float, float]:
+        """(x, y, heading): the heading in SUMO's degrees (0 north, clockwise), the lane's there."""
         got = self.cache.get(lane_id)
         if got is None:
             lane = self.net.getLane(lane_id)
@@ -199,7 +203,8 @@ class _Places:
             got = self.cache[lane_id] = (shape, self.geomhelper.polyLength(shape) / lane.getLength())
         shape, scale = got
         x, y = self.geomhelper.positionAtShapeOffset(shape, pos * scale)
-        return float(x), float(y)
+        rot = self.geomhelper.rotationAtShapeOffset(shape, pos * scale)
+        return float(x), float(y), round((90.0 - math.degrees(rot)) % 360.0, 6) + 0.0
 
 
 def fcd_xml(steps: list[tuple[float, dict[str, Sample]]], types: dict[str, str], places: _Places) -> str:
@@ -209,9 +214,10 @@ def fcd_xml(steps: list[tuple[float, dict[str, Sample]]], types: dict[str, str],
         lines.append(f'    <timestep time="{t:.3f}">')
         for vid in sorted(row):
             lane_id, pos, v = row[vid]
-            x, y = places.xy(lane_id, pos)
-            lines.append(f'        <vehicle id={quoteattr(vid)} x="{x!r}" y="{y!r}" speed="{float(v)!r}" '
-                         f'pos="{float(pos)!r}" lane="{lane_id}" type="{types[vid]}"/>')
+            x, y, angle = places.xy(lane_id, pos)
+            # Attributes in the order SUMO writes them: SUMO's tools read them by position.
+            lines.append(f'        <vehicle id={quoteattr(vid)} x="{x!r}" y="{y!r}" angle="{angle!r}" '
+                         f'type="{types[vid]}" speed="{float(v)!r}" pos="{float(pos)!r}" lane="{lane_id}"/>')
         lines.append("    </timestep>")
     lines.append("</fcd-export>")
     return "\n".join(lines) + "\n"
