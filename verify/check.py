@@ -13,13 +13,15 @@ import json
 import platform
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from mergeproof.scenarios.atomic import write_atomic
 from mergeproof.scenarios.files import collect
 from mergeproof.strategies.params import DEFAULT
 
-from . import report_md
+from . import baseline, cache, report_md
 from .agreement import measure
 from .core.domain import Domain
 from .corners import corners, report, write_scenarios
@@ -28,6 +30,7 @@ from .prove import prove
 CORPUS = Path("scenarios/corpus")
 AGREEMENT_STATES = 2_000  # benchmarks/prove.py runs 10^5
 REPORTS = Path("reports")
+T = TypeVar("T")
 
 
 def _say(msg: str) -> None:
@@ -50,60 +53,81 @@ def _bar(stage: str):  # noqa: ANN202
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
-    from mergeproof.scenarios.replay import replay_files
+    import libsumo
+    import z3
 
+    # Bad input is found before any work: a baseline that is not a report, a cache that
+    # cannot be a directory.
+    base_file = getattr(args, "baseline", None)
+    old = baseline.load(base_file) if base_file else None
+    root = cache.open_dir(getattr(args, "cache", None), not getattr(args, "no_cache", False))
     seed = getattr(args, "seed", 0) or 0
     dom = Domain()
     timings: dict[str, float] = {}
+    proofs = cache.Cache.for_code(root, "proof", (f"z3 {z3.get_version_string()}", platform.machine()))
+    sims = cache.Cache.for_code(root, "replay", (f"sumo {_sumo_version(libsumo)}", platform.machine()))
 
     from .core.domain import shapes
 
     sel = getattr(args, "shapes", None)
     todo = shapes()[sel[0]:sel[1] + 1] if sel else shapes()
+    keys = [s.key for s in todo]
     _say(f"[1/4] proving reference over the domain ({len(todo)} of {len(shapes())} shapes)")
-    t0 = time.perf_counter()
-    proof, _ = prove("reference", dom, progress=_bar("shapes"), shape_list=todo)
+    (proof, timings["prove_reference_s"]), hit = proofs.get_or_compute(
+        "check.prove", ("reference", keys, dom, DEFAULT), _timed(lambda: prove(
+            "reference", dom, progress=_bar("shapes"), shape_list=todo, cache=proofs)[0]))
+    _cached(hit, "the proof")
     if sel:
         proof["domain"]["PARTIAL RUN"] = (f"only shapes {sel[0]}-{sel[1]} of {len(shapes())}: "
-                                         + "; ".join(s.key for s in todo))
-    timings["prove_reference_s"] = round(time.perf_counter() - t0, 1)
+                                         + "; ".join(keys))
 
     _say("[2/4] corner cases of paper")
-    t0 = time.perf_counter()
-    f = corners("paper", 3, seed, dom, progress=_bar("shapes"), shape_list=todo)
-    found = {"paper": report("paper", f, time.perf_counter() - t0, dom, DEFAULT),
-             # The proof above already searched every path of reference for violations: its
-             # corner cases are exactly the proof's (re-checked) counterexamples.
-             "reference": proof_corners(proof)}
-    timings["corners_paper_s"] = round(time.perf_counter() - t0, 1)
-    for c in ("paper", "reference"):
-        write_scenarios(found[c], REPORTS / "corners" / c)
+
+    def paper_corners() -> dict:
+        t0 = time.perf_counter()
+        f = corners("paper", 3, seed, dom, progress=_bar("shapes"), shape_list=todo, cache=proofs)
+        return report("paper", f, time.perf_counter() - t0, dom, DEFAULT)
+
+    (paper, timings["corners_paper_s"]), hit = proofs.get_or_compute(
+        "check.corners", ("paper", 3, seed, keys, dom, DEFAULT), _timed(paper_corners))
+    _cached(hit, "the corner search")
+    # The proof above already searched every path of reference for violations: its
+    # corner cases are exactly the proof's (re-checked) counterexamples.
+    found = {"paper": paper, "reference": proof_corners(proof)}
+    # Only this run's files are replayed: a file an earlier run left in the folder is not
+    # about this run's search.
+    corner_files = [str(p) for c in ("paper", "reference")
+                    for p in sorted(write_scenarios(found[c], REPORTS / "corners" / c))]
     witnesses = {**proof, "obligations": [e for e in proof["obligations"]
                                           if e["id"] == "vacuity" and e["counterexample"]]}
-    write_scenarios(witnesses, REPORTS / "witnesses" / "reference")
+    wfiles = [str(p) for p in sorted(write_scenarios(witnesses, REPORTS / "witnesses" / "reference"))]
 
     _say("[3/4] replaying counterexamples and the corpus in SUMO")
-    t0 = time.perf_counter()
     replays: dict[str, dict[str, list[dict]]] = {"corners": {}, "corpus": {}, "witnesses": {}}
-    corner_files = [str(p) for c in ("paper", "reference")
-                    for p in sorted((REPORTS / "corners" / c).glob("*.json"))]
+    spent: list[float] = []
     if corner_files:
         # ``none`` too: a gap violation of reference's replay that no-control traffic also
         # has (IDM between vehicles reference left alone) is not reference's doing.
         for ctl in ("paper", "reference", "none"):
-            replays["corners"][ctl] = replay_files(corner_files, ctl, _bar(f"corners with {ctl}"))
-    wfiles = [str(p) for p in sorted((REPORTS / "witnesses" / "reference").glob("*.json"))]
-    replays["witnesses"] = {"reference": replay_files(wfiles, "reference", _bar("witnesses"))
-                            if wfiles else []}
+            replays["corners"][ctl] = replay_units(sims, corner_files, ctl, f"corners with {ctl}", spent)
+    replays["witnesses"] = {"reference": replay_units(sims, wfiles, "reference", "witnesses", spent)}
     corpus = collect([str(CORPUS)]) if CORPUS.is_dir() and any(CORPUS.glob("*.json")) else []
     for ctl in ("reference", "paper", "none"):
-        replays["corpus"][ctl] = replay_files(corpus, ctl, _bar(f"corpus with {ctl}")) if corpus else []
-    timings["replay_s"] = round(time.perf_counter() - t0, 1)
+        replays["corpus"][ctl] = replay_units(sims, corpus, ctl, f"corpus with {ctl}", spent)
+    # The replays' own times, each as first measured (cached ones too): the same inputs
+    # give the same report, however much of it the cache held.
+    timings["replay_s"] = round(sum(spent), 1)
 
     _say("[4/4] float against exact decisions, writing reports")
-    t0 = time.perf_counter()
-    agree = measure(AGREEMENT_STATES, seed).describe()
-    timings["agreement_s"] = round(time.perf_counter() - t0, 1)
+    (agree, timings["agreement_s"]), hit = proofs.get_or_compute(
+        "check.agreement", (AGREEMENT_STATES, seed),
+        _timed(lambda: measure(AGREEMENT_STATES, seed).describe()))
+    _cached(hit, "the float/exact agreement")
+    return _finish(proof, found, replays, timings, agree, sel, len(todo), len(shapes()), old, base_file)
+
+
+def _finish(proof: dict, found: dict, replays: dict, timings: dict, agree: dict, sel: tuple | None,
+            done: int, total: int, old: dict | None, base_file: str | None) -> int:
     result = assemble(proof, found, replays, timings)
     result["agreement"] = agree
     if agree["unsafe"] or agree["disagreement_rate"] > 0.001:
@@ -112,8 +136,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
             f"({agree['unsafe']} in the unsafe direction)")
         result["verdict"]["ok"] = False
     if sel:
-        short = f"partial run: {len(todo)} of {len(shapes())} shapes proved"
-        result["verdict"]["shortfalls"].insert(0, short)
+        result["verdict"]["shortfalls"].insert(0, f"partial run: {done} of {total} shapes proved")
         result["verdict"]["ok"] = False
     write_atomic(REPORTS / "verification.json", json.dumps(result, indent=2) + "\n")
     write_atomic(REPORTS / "verification.md", report_md.verification(result))
@@ -126,7 +149,65 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
           f"paper: {len(found['paper']['obligations'])} counterexamples; "
           f"corpus: {sum(len(v) for v in replays['corpus'].values())} replays; "
           f"{'OK' if ok else 'FALLS SHORT'} (reports/verification.md)")
+    if old is not None and base_file is not None:
+        # The report written above is this run's; the gate compares it as written.
+        changes = baseline.compare(old, json.loads(json.dumps(result)))
+        for line in baseline.report(changes, base_file):
+            print(line)
+        ok = ok and not any(c.fails for c in changes)
     return 0 if ok else 1
+
+
+def _timed(compute: Callable[[], T]) -> Callable[[], tuple[T, float]]:
+    """``compute`` with the seconds it took (rounded as the report shows them): a cached
+    unit keeps the timing of the run that computed it."""
+    def f() -> tuple[T, float]:
+        t0 = time.perf_counter()
+        value = compute()
+        return value, round(time.perf_counter() - t0, 1)
+    return f
+
+
+def _cached(hit: bool, what: str) -> None:
+    if hit:
+        _say(f"  {what}: from the cache")
+
+
+def replay_units(sims: cache.Cache, files: list[str], controller: str, stage: str, spent: list[float]
+                 ) -> list[dict]:
+    """``replay_files`` with each (file content, controller) a cached unit: only the files
+    whose bytes (or whose code, or SUMO) changed are simulated.  Appends each replay's
+    seconds, as first measured, to ``spent``."""
+    from mergeproof.scenarios.replay import replay_files
+
+    keys = [sims.key("replay", (controller, Path(f).read_bytes())) for f in files]
+    got: dict[int, tuple[dict, float]] = {}
+    for i, k in enumerate(keys):
+        hit, value = sims.load("replay", k)
+        if hit:
+            got[i] = value
+    todo = [i for i in range(len(files)) if i not in got]
+    if got:
+        _say(f"  {stage}: {len(got)} of {len(files)} from the cache")
+    if todo:
+        bar, last = _bar(stage), [time.perf_counter()]
+
+        def each(n: int, total: int, path: str, res: dict) -> None:
+            now = time.perf_counter()
+            i = todo[n - 1]
+            # The session's start and the validation of every file go to the first replay.
+            got[i] = (res, round(now - last[0], 3))
+            last[0] = now
+            sims.store("replay", keys[i], got[i])
+            bar(n, total)
+
+        replay_files([files[i] for i in todo], controller, each)
+    out = []
+    for i, f in enumerate(files):
+        res, seconds = got[i]
+        spent.append(seconds)
+        out.append({**res, "source": f})  # the same bytes may lie at another path
+    return out
 
 
 def proof_corners(proof: dict) -> dict:
@@ -172,7 +253,7 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
     decisions = [d for v in replays.values() for rs in v.values() for r in rs for d in r.get("decisions", [])]
     outside = sum(1 for d in decisions if not d["in_domain"])
     return {
-        "format": "mergeproof.verification/1",
+        "format": baseline.VERIFICATION_FORMAT,
         "versions": {"z3": proof["z3"], "sumo": _sumo_version(libsumo), "python": platform.python_version()},
         "domain": proof["domain"],
         "proof": proof,

@@ -193,6 +193,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
                    help="only neighbourhood shapes A..B of verify.core.domain.shapes() (a partial run, "
                         "labelled as such in every report); default: all")
+    p.add_argument("--baseline", metavar="OLD.json",
+                   help="a previous reports/verification.json: exit 1 if an obligation proved there is no "
+                        "longer proved or a corpus verdict changed; every change is printed")
+    p.add_argument("--cache", metavar="DIR",
+                   help="the cache of results by content (default: ./.mergeproof-cache)")
+    p.add_argument("--no-cache", action="store_true", help="compute everything, read and write no cache")
     p.set_defaults(handler=_dispatch("mergeproof.verify.check"))
 
     p = verbs.add_parser(

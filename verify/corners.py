@@ -29,6 +29,7 @@ from mergeproof.scenarios.scenario import dumps, validate
 from mergeproof.strategies.params import DEFAULT, Params
 from mergeproof.strategies.state import first_candidate
 
+from .cache import Cache
 from .core import recheck
 from .core.domain import Domain, Shape, for_controller, symbolic_state
 from .core.engine import candidates, defined, explore_shape, fresh_context, in_domain, state_names
@@ -157,14 +158,16 @@ def model_state(m: z3.ModelRef, names: list[str]) -> dict[str, Fraction]:
 
 def corners(controller: str, max_per: int = 3, seed: int = 0, dom: Domain | None = None, P: Params = DEFAULT,
             workers: int = 2, timeout_ms: int = 10_000, shape_list: list[Shape] | None = None,
-            progress=None) -> list[dict]:  # noqa: ANN001
+            progress=None, cache: Cache | None = None) -> list[dict]:  # noqa: ANN001
     dom = dom or Domain()
     todo = for_controller(controller, shape_list or None)
     jobs = [(controller, s, dom, P, max_per, seed, timeout_ms) for s in todo]
+    # ``check`` caches each shape's search by content (verify/cache.py).
+    unit = corners_shape if cache is None else cache.wrap("corners_shape", corners_shape)
     out: list[dict] = []
     ctx = mp.get_context("spawn")
     with ctx.Pool(workers) as pool:
-        for i, found in enumerate(pool.imap(corners_shape, jobs)):
+        for i, found in enumerate(pool.imap(unit, jobs)):
             out += found
             if progress:
                 progress(i + 1, len(jobs))

@@ -14,6 +14,7 @@ from mergeproof.strategies.cases import CASE_IDS
 from mergeproof.strategies.controllers import decide_or_fallback
 from mergeproof.strategies.params import DEFAULT, Params
 
+from .cache import Cache
 from .core import pair, recheck
 from .core.domain import Domain, Shape, for_controller
 from .core.engine import (
@@ -173,7 +174,8 @@ def _witness(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeRe
 def prove(controller: str = "reference", dom: Domain | None = None, P: Params = DEFAULT,
           case: str | None = None, obligation: str | None = None, workers: int = 2,
           timeout_ms: int = 10_000, progress: Callable[[int, int], None] | None = None,
-          shape_list: list[Shape] | None = None) -> tuple[dict, list[ShapeResult]]:
+          shape_list: list[Shape] | None = None, cache: Cache | None = None
+          ) -> tuple[dict, list[ShapeResult]]:
     dom = dom or Domain()
     # merge.proved rests on every obligation of the merging paths: they are all checked.
     only = frozenset([obligation]) if obligation and obligation != "merge.proved" else None
@@ -181,17 +183,19 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
     if obligation == "shield":
         todo = []  # not about any path: the shield's own proof only
     jobs = [(controller, s, dom, P, only, timeout_ms) for s in todo]
+    # ``check`` caches each shape's proof by content (verify/cache.py).
+    unit = prove_shape if cache is None else cache.wrap("prove_shape", prove_shape)
     t0 = time.perf_counter()
     results: list[ShapeResult] = []
     if workers > 1:
         with mp.get_context("spawn").Pool(workers) as pool:
-            for i, r in enumerate(pool.imap(prove_shape, jobs)):
+            for i, r in enumerate(pool.imap(unit, jobs)):
                 results.append(r)
                 if progress:
                     progress(i + 1, len(jobs))
     else:
         for i, j in enumerate(jobs):
-            results.append(prove_shape(j))
+            results.append(unit(j))
             if progress:
                 progress(i + 1, len(jobs))
     if only is None or "vacuity" in only:

@@ -69,6 +69,9 @@ def verification(result: dict) -> str:
         "",
         "## Timings (s)",
         "",
+        "Each time is that of the run that computed the unit (`replay_s`: the sum over the replays); "
+        "a unit taken from `check`'s content cache keeps it (stderr names the cached units).",
+        "",
         *[f"- {k}: {t}" for k, t in result["timings"].items()],
         "",
         "## Domain of every proof",
