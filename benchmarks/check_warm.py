@@ -39,12 +39,15 @@ def timed_check(work: Path, shapes: str, cache: Path) -> tuple[float, int, dict[
     shutil.rmtree(work / "reports", ignore_errors=True)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "mergeproof", "check", "--shapes", shapes, "--cache",
-                           str(cache)], cwd=work, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                           str(cache)], cwd=work, env=env, capture_output=True,
                           check=False)
     took = time.perf_counter() - t0
     if proc.returncode not in (0, 1):
         raise SystemExit(f"check exited {proc.returncode}: {proc.stdout.decode()[-500:]}")
     out = snapshot(work / "reports")
+    # Exit 1 is also what a crash gives: only a run that wrote its report counts.
+    if "verification.json" not in out or b"Traceback" in proc.stderr:
+        raise SystemExit(f"check wrote no report: {proc.stderr.decode()[-800:]}")
     out["<stdout>"] = hashlib.sha256(proc.stdout).hexdigest()
     return took, proc.returncode, out
 

@@ -197,7 +197,8 @@ def test_a_cached_check_writes_the_same_bytes_and_the_gate_reads_them(tmp_path: 
 
     cold, a = check()
     warm, b = check()
-    assert cold.returncode == warm.returncode == 1  # a partial run falls short
+    assert cold.returncode == warm.returncode == 1, cold.stderr[-2000:]  # a partial run falls short
+    assert "Traceback" not in cold.stderr + warm.stderr
     assert a == b and cold.stdout == warm.stdout and "reports/verification.json" in a
     assert "from the cache" in warm.stderr and "from the cache" not in cold.stderr
     old = json.loads(a["reports/verification.json"])

@@ -23,6 +23,7 @@ from mergeproof.strategies.params import DEFAULT
 
 from . import baseline, cache, report_md
 from .agreement import measure
+from .baseline import VERIFICATION_FORMAT
 from .core.domain import Domain
 from .corners import corners, report, write_scenarios
 from .prove import prove
@@ -253,7 +254,7 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
     decisions = [d for v in replays.values() for rs in v.values() for r in rs for d in r.get("decisions", [])]
     outside = sum(1 for d in decisions if not d["in_domain"])
     return {
-        "format": baseline.VERIFICATION_FORMAT,
+        "format": VERIFICATION_FORMAT,
         "versions": {"z3": proof["z3"], "sumo": _sumo_version(libsumo), "python": platform.python_version()},
         "domain": proof["domain"],
         "proof": proof,
