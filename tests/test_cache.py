@@ -209,3 +209,15 @@ def test_a_cached_check_writes_the_same_bytes_and_the_gate_reads_them(tmp_path: 
     assert gate.stdout.splitlines()[-2:] == [
         "REGRESSION obligation speed on lc.nowhere (constant): proved -> absent",
         "baseline old.json: 1 changes: 1 regressions, 0 improvements, 0 other; the gate FAILS"]
+
+
+def test_check_refuses_a_cache_that_cannot_be_a_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from mergeproof.verify.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "file").write_text("")
+    assert main(["check", "--cache", "file"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("mergeproof: error: file: --cache: ") and err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]  # no reports/ begun

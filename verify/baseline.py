@@ -6,8 +6,9 @@ reports in, the changes out.  A change *fails* the gate when an obligation (or a
 that was ``proved`` in the baseline is no longer ``proved`` (or is gone), or when a
 corpus replay's verdict differs (or the replay is gone).  Everything else that differs
 (unknown -> proved, a new obligation, counterexample -> unknown, a new corpus file) is
-printed but does not fail: the gate is about losing what was shown, and the run's own
-verdict already judges what is not proved now.
+printed (``IMPROVED`` when it is ``proved`` now, else ``CHANGED``) but does not fail:
+the gate is about losing what was shown, and the run's own verdict already judges what
+is not proved now.
 """
 
 from __future__ import annotations
