@@ -131,6 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_json(p)
     p.add_argument("--seed", type=_seed, default=0, help="seed for every random choice (default: 0)")
     _add_shapes(p, "every report")
+    p.add_argument("--baseline", metavar="OLD.json",
+                   help="a previous reports/verification.json: exit 1 if an obligation proved there is no "
+                        "longer proved or a corpus verdict changed; every change is printed")
+    p.add_argument("--cache", metavar="DIR",
+                   help="the cache of results by content (default: ./.mergeproof-cache)")
+    p.add_argument("--no-cache", action="store_true", help="compute everything, read and write no cache")
     p.set_defaults(handler=_dispatch("mergeproof.verify.check"))
 
     p = verbs.add_parser(
