@@ -149,7 +149,7 @@ def test_a_shape_proof_from_the_cache_equals_the_one_z3_made(tmp_path: Path) -> 
     from mergeproof.verify.prove import prove_shape
 
     c = Cache.for_code(tmp_path, "proof", ["z3"])
-    job = ("reference", shapes()[0], Domain(), DEFAULT, None, 10_000)
+    job = ("reference", shapes()[0], Domain(), DEFAULT, None, 10_000, None)
     fresh = c.wrap("prove_shape", prove_shape)(job)
     assert fresh.findings and all(f.status == "proved" for f in fresh.findings)
     assert c.wrap("prove_shape", _boom)(job) == fresh  # the same findings, timings included

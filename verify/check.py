@@ -57,8 +57,13 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     import libsumo
     import z3
 
-    # Bad input is found before any work: a baseline that is not a report, a cache that
-    # cannot be a directory.
+    # Bad input is found before any work: a range past the last shape, a baseline that
+    # is not a report, a cache that cannot be a directory.
+    from .core.domain import shapes
+    from .narrow import shape_range
+
+    sel = getattr(args, "shapes", None)
+    todo, _, _ = shape_range(sel)  # a range past the last shape is bad input (exit 2)
     base_file = getattr(args, "baseline", None)
     old = baseline.load(base_file) if base_file else None
     root = cache.open_dir(getattr(args, "cache", None), not getattr(args, "no_cache", False))
@@ -68,11 +73,6 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     proofs = cache.Cache.for_code(root, "proof", (f"z3 {z3.get_version_string()}", platform.machine()))
     sims = cache.Cache.for_code(root, "replay", (f"sumo {_sumo_version(libsumo)}", platform.machine()))
 
-    from .core.domain import shapes
-    from .narrow import shape_range
-
-    sel = getattr(args, "shapes", None)
-    todo, _, _ = shape_range(sel)  # a range past the last shape is bad input (exit 2)
     keys = [s.key for s in todo]
     _say(f"[1/4] proving reference over the domain ({len(todo)} of {len(shapes())} shapes)")
     (proof, timings["prove_reference_s"]), hit = proofs.get_or_compute(
