@@ -2,9 +2,11 @@
 of the outer lane that already meets every obligation, nobody else's plan changes.
 
 Trusted core, over the arithmetic interface like ``cases``.  R keeps its nominal run of
-§3.2.1 (Eq (19): v_0 to the start of the acceleration lane, t_r^normal) and then moves
-at a constant rate to a target speed v* (Eq (13), (14) with the gap's leader l in the
-role of the matched vehicle):
+§3.2.1 (Eq (19): v_0 to the start of the acceleration lane, t_r^normal) — or, slower
+than v_ramp upstream with the room to reach it, first speeds up to v_ramp and cruises
+there to the lane start (``approach``, Ref-18) — and then moves at a constant rate to a
+target speed v* (Eq (13), (14) with the gap's leader l in the role of the matched
+vehicle):
 
     v* = min(v_max − ε, max(v_min, v_l − ε))  (a leader l),   v* = v_max − ε  (no leader),
 
@@ -15,7 +17,8 @@ comfortable rate), from t_s until t_r = t_s + |v* − v_0| / A_R, held after.  R
 with its whole body on the acceleration lane (x_merge ≥ L_R) at a speed Eq (15) admits:
 
 * v_0 ≥ v_min: R keeps v_0 until x = L_R, t_s = t_r^normal + max(0, L_R − x_0⁺) / v_0,
-  and merges then, v_merge = v_0;
+  or later until it is S_safe + plan_margin clear of a slower follower still level with
+  it, and merges then, v_merge = v_0;
 * v_0 < v_min (t_s = t_r^normal): on reaching v_min (Eq (13), (14)) if x ≥ L_R by then,
   else at t_r if x ≥ L_R by then, else on reaching L_R at v* — each in closed form;
 * v_min out of reach (``safety.floor_waived``, Ref-17: R slowed or stopped far down the
@@ -37,31 +40,33 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+from .arith import Num
 from .cases import Ctx, planned
+from .kinematics import Trajectory
 from .params import Params
 from .plan import Plan
 from .safety import PLAN_CHECK, floor_waived, horizon, outside, traffic_pair
-from .state import Neighbourhood, reaches, t_normal
+from .state import Neighbourhood, Vehicle, t_normal
 
 
 def accept(x: Ctx, nb: Neighbourhood) -> Plan:
     """The gap.accept plan for R between ``nb.pm1`` (leader l) and ``nb.pp1`` (follower f);
     raises ``cases.Infeasible`` if one of the checks fails."""
     x.path.append("gap.accept")
-    ar, P, R, lead, follow = x.ar, x.P, nb.R, nb.pm1, nb.pp1
-    x.require(reaches(ar, R), "R reaches the acceleration lane")  # Ref-15: Eq (19) at v_0 = 0
-    zero, v_min, a_R = x.c(0), x.c(P.v_min), x.accel(R)
+    ar, P, R0, lead, follow = x.ar, x.P, nb.R, nb.pm1, nb.pp1
+    zero, v_min, a_R = x.c(0), x.c(P.v_min), x.accel(R0)
+    # From here on R is R at t_n, after its approach if it makes one.
+    R, t_n, pre, x_start = approach(x, R0)
     # Ref-13: below v_max and the leader's speed by ``speed_order``, so that no float
     # rounding puts R's planned speed above v_max or decides its tail behind l.
     tie = x.c(P.speed_order)
     cap = x.c(P.v_max) - tie
     v_star = cap if lead is None else ar.min(cap, ar.max(v_min, lead.v - tie))
-    t_n = t_normal(ar, R)
     # x_merge in closed form (Eq (14)) from the start of the lane, not read off the
     # trajectory: R merging on reaching L_R is at x = L_R exactly over floats too.
     # SUMO changes lanes only from the acceleration lane itself: a merge planned at x = 0
     # was made at the lane end in a replay.  R's whole body must be on it.
-    x_start, L = ar.max(R.x, zero), x.length(R)
+    L = x.length(R)
     if nb.match:
         # From the lane start R moves to v* (Eq (13), (14)), then merges: at t_r if its
         # body is on the lane by then, else on reaching L_R at v*.
@@ -82,6 +87,14 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
             t_s, x_m = t_n + ar.div(L - x_start, R.v, "accept"), L
         else:
             t_s, x_m = t_n, x_start
+        if follow is not None and ar.decide(ar.lt(follow.v, R.v), "accept.overtakes"):
+            # A slower follower f still level with R (a truck at rest by the lane, say): R
+            # keeps v_0 until its tail is S_safe + plan_margin ahead of f at f's speed,
+            # x_0 + v_0 (t − t_n) − L_R − (x_f + v_f t) = S, and merges then if that is later.
+            need = x.c(P.S_safe + P.plan_margin) + L + follow.x - x_start + R.v * t_n
+            t_p = ar.div(need, R.v - follow.v, "accept")
+            if ar.decide(ar.lt(t_s, t_p), "accept.pass_first"):
+                t_s, x_m = t_p, x_start + R.v * (t_p - t_n)
         t_m, v_m = t_s, R.v
         if ar.decide(ar.le(R.v, v_star), "accept.speed_up"):
             a, t_r = a_R, t_s + ar.div(v_star - R.v, a_R, "(13)")
@@ -113,9 +126,9 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
         else:
             t_m, v_m, x_m = t_r + ar.div(L - x_r, v_star, "accept"), v_star, L
     x.require(ar.le(L, x_m), "R's body on the acceleration lane at the merge")
-    traj = x.ramp_profile(R, t_s, a, t_r)
-    plan = Plan(x.controller, tuple(x.path), True, (planned(R, "ramp", traj, t_m, "outer"),),
-                merge_time=t_m, merge_x=x_m, order={"ramp": (R.id,), "outer": (R.id,)}, v_merge=v_m)
+    traj = Trajectory(R0.x, R0.v, (*pre, (t_s, a), (t_r, zero)))
+    plan = Plan(x.controller, tuple(x.path), True, (planned(R0, "ramp", traj, t_m, "outer"),),
+                merge_time=t_m, merge_x=x_m, order={"ramp": (R0.id,), "outer": (R0.id,)}, v_merge=v_m)
     vp, H = plan.vehicles[0], horizon(ar, P, plan)
     lv = None if lead is None else outside(ar, lead, "outer")
     fv = None if follow is None else outside(ar, follow, "outer")
@@ -125,6 +138,31 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
         for name, cond in traffic_pair(ar, P, plan, ahead, behind, "outer", H, vp):
             x.require(cond, PLAN_CHECK + name)
     return plan
+
+
+def approach(x: Ctx, R: Vehicle) -> tuple[Vehicle, Num, tuple[tuple[Num, Num], ...], Num]:
+    """Ref-18: R upstream (x_0 < 0) slower than v_ramp speeds up at A_R from t = 0.  With
+    the room, (v_ramp² − v_0²)/2A_R ≤ −x_0 (Eq (14)), it cruises at v_ramp to the lane
+    start and arrives at t_n = (v_ramp − v_0)/A_R + (−x_0 − (v_ramp² − v_0²)/2A_R)/v_ramp
+    (Eq (13), (19)); else it is still below v_ramp there, and its run to v* simply starts
+    at t = 0 from x_0 (t_n = 0, no breakpoint at the lane start, no square root).
+    Otherwise its nominal run of Eq (19) stands: v_0 to the lane start, t_n = t_r^normal
+    (defined: R is on the lane or at v_0 ≥ v_ramp > 0, Ref-15).  Keeping a crawling v_0
+    to the lane, as Eq (19) has it, put the merge of an R at 1 m/s 239 m upstream at
+    t = 249 s.
+
+    Returns R as it is at t_n, t_n, the trajectory's segments up to t_n (each (start
+    time, acceleration)), held after, and where R's run from t_n starts (x_start)."""
+    ar, zero = x.ar, x.c(0)
+    v_r, a_R = x.c(x.P.v_ramp), x.accel(R)
+    hold = ((zero, zero),)
+    if ar.decide(ar.lt(R.x, zero), "accept.upstream") and ar.decide(ar.lt(R.v, v_r), "accept.slow"):
+        if ar.decide(ar.le(v_r * v_r - R.v * R.v, -2 * a_R * R.x), "accept.approach"):
+            t_1 = ar.div(v_r - R.v, a_R, "(13)")
+            t_e = t_1 + ar.div(-R.x - ar.div(v_r * v_r - R.v * R.v, 2 * a_R, "(14)"), v_r, "(19)")
+            return Vehicle(R.id, R.vtype, R.lane, zero, v_r), t_e, ((zero, a_R), (t_1, zero)), zero
+        return R, zero, hold, R.x
+    return R, t_normal(ar, R), hold, ar.max(R.x, zero)
 
 
 def wait_at(P: Params, vtype: str) -> Fraction:

@@ -231,6 +231,31 @@ def test_a_waiting_ramp_vehicle_can_still_merge() -> None:
         assert not floor_waived(EX, P, vtype, wait_at(P, vtype), F(0))
 
 
+@pytest.mark.parametrize("vtype", ["CAV", "CAT"])
+@pytest.mark.parametrize("x, v", [(F(-239), F(1)), (F(-61), F(1)), (F(-392), F(0)), (F(-300), P.v_ramp)])
+def test_a_slow_ramp_vehicle_upstream_speeds_up_at_once(vtype: str, x: F, v: F) -> None:
+    # Ref-18: Eq (19)'s nominal run kept v_0 to the lane, so an R crawling at 1 m/s 239 m
+    # upstream merged at t = 249 s.  Now it speeds up to v_ramp (or as far as the room
+    # allows) from t = 0, and only an R already at v_ramp keeps it.
+    R = Vehicle("R", vtype, "ramp", x, v)
+    pl = plan(MergeState(R, (), ()), "reference", P, EX)
+    assert pl.path == ("gap.accept",) and failing(EX, P, pl) == []
+    tr, a = pl.vehicles[0].traj, P.types[vtype].accel
+    v_soon = tr.at(EX, EX.num(F(1, 10)))[1]
+    if v < P.v_ramp:
+        assert v_soon.lo == v_soon.hi == v + a / 10
+    else:
+        assert v_soon.lo == v_soon.hi == v  # at v_ramp already: its nominal run
+    # Never faster than v_ramp while on the ramp upstream of the lane (x < 0).
+    for t in (EX.num(F(k, 2)) for k in range(200)):
+        x_t, v_t = tr.at(EX, t)
+        if EX.lt(x_t, EX.num(0)):
+            assert EX.le(v_t, EX.num(P.v_ramp))
+    # Fast enough, at most the nominal time to the lane at v_ramp plus the time to reach it.
+    bound = -x / P.v_ramp + P.v_ramp / a + P.types[vtype].length / P.v_min
+    assert EX.le(pl.merge_time, EX.num(bound))
+
+
 def test_fallback_too_close_brakes_at_maximum() -> None:
     # 5 m before the stop point at 16 m/s: even the CAT's 4 m/s² cannot stop there
     pl = fallback(EX, P, Vehicle("R", "CAT", "ramp", F(185), F(16)))

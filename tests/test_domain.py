@@ -59,12 +59,16 @@ TRAFFIC = [
 @pytest.mark.parametrize("rtype", ["CAV", "CAT"])
 @pytest.mark.parametrize("x", [-393, -150, -0.5])
 @pytest.mark.parametrize("outer", TRAFFIC)
-def test_r_at_rest_on_the_ramp_falls_back(rtype: str, x: float, outer: tuple[Spec, ...]) -> None:
+def test_r_at_rest_on_the_ramp_waits_or_takes_a_gap(rtype: str, x: float, outer: tuple[Spec, ...]) -> None:
+    """No cooperative case plans R at rest upstream (Eq (19), Ref-15); gap.accept may,
+    starting R off at once (Ref-18), where a gap passes every check."""
     R = (rtype, x, 0.0)
     assert in_domain(state(R, outer))
     pl = both(R, outer, (("CAV", -100, 20),))
-    assert pl.path == ("fallback",) and pl.feasible and pl.coop is None
+    assert pl.path in (("fallback",), ("gap.accept",)) and pl.feasible and pl.coop is None
     assert failing(EX, P, pl) == []
+    if pl.path == ("gap.accept",):
+        assert pl.vehicles[0].traj.at(EX, EX.num(F(1, 10)))[1].lo > 0  # speeds up from t = 0
     # paper divides by v_0 = 0 in Eq (19) (or first by a p at rest in Eq (3)): no
     # exception, an infeasible plan naming the equation
     pp = both(R, outer, (), "paper")
@@ -128,13 +132,19 @@ def test_mainline_at_rest() -> None:
     pp = both(R, only, (), "paper")
     assert not pp.feasible and "Eq (3)" in pp.note
     # a whole mainline at rest, both lanes, right behind R's merge point: defined; R merges
-    # ahead of it; with the jam beside the acceleration lane, no gap is safe: fallback
+    # ahead of it; with a short jam beside the acceleration lane, R passes it on the lane
+    # and merges ahead of it (gap.accept's overtake); beside the whole lane: fallback
     jam = (("CAV", -10, 0), ("CAT", -30, 0), ("CAV", -50, 0))
     assert in_domain(state(R, jam, (("CAV", -20, 0),)))
     assert both(R, jam, (("CAV", -20, 0),)).path == ("gap.accept",)
     beside = (("CAV", 60, 0), ("CAT", 40, 0), ("CAV", 20, 0))
     assert in_domain(state(R, beside, (("CAV", 50, 0),)))
-    assert both(R, beside, (("CAV", 50, 0),)).path == ("fallback",)
+    pl = both(R, beside, (("CAV", 50, 0),))
+    assert pl.path == ("gap.accept",) and failing(EX, P, pl) == []
+    assert EX.le(EX.num(60 + P.types["CAT"].length + P.S_safe), pl.merge_x)
+    along = (("CAV", 180, 0), ("CAV", 140, 0), ("CAV", 100, 0), ("CAT", 60, 0), ("CAV", 20, 0))
+    assert in_domain(state(R, along, (("CAV", 50, 0),)))
+    assert both(R, along, (("CAV", 50, 0),)).path == ("fallback",)
 
 
 def test_r_fast_on_the_ramp_is_inside() -> None:
