@@ -189,3 +189,14 @@ def test_total_delay_of_a_real_run(runs: tuple[dict[str, Any], dict[str, Any]]) 
             assert t["total"] == pytest.approx(t["delay"] + t["insertion_delay"])
             assert t["insertion_delay"] >= 0.0
         assert t["unserved"] <= a["pending_end"]
+
+
+@pytest.mark.sumo
+def test_a_vehicle_handed_back_close_to_its_leader_is_not_braked_hard_by_idm() -> None:
+    # 1000/300, seed 0: r34, handed back by the shield 3.9 m behind its leader at 26 m/s,
+    # braked at 9 m/s² in its first IDM step while its relaxed τ waited for the step's end;
+    # r39 (15 m, closing at 0.9 m/s) at 7.7 m/s² with its full τ (bookkeeping.relax).
+    res = run(RunSpec(1000, 300, "preemptive", 0, 300.0, 300.0))
+    assert res["collisions"] == []
+    assert res["control"]["shield"]["monitor"] >= 1  # the hand-backs still happen
+    assert res["hard_braking"]["controlled"] == 0, res["hard_braking"]

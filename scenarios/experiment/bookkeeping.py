@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from mergeproof.scenarios.experiment.driver import Preemptive
 
 RELAX_RATE = 0.05  # s of IDM headway (and 0.1 m of minGap) regained per s after a plan ends
+RELAX_STEP = 0.1  # s of IDM headway beyond what the gap holds now: IDM opens it gently
 
 
 def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:
@@ -61,30 +62,36 @@ def merged(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:
             ctl.ramp_ids.discard(vid)
 
 
-def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:
+def relax(ctl: Preemptive, veh_api: Any, vid: str, res: Results, t: float) -> None:
     """Plans leave S_safe (1.24 m) between vehicles; IDM (minGap 2 m, τ 1 s) would brake
-    hard to restore its own gap at once.  A released vehicle closer to its leader than
-    IDM's desired gap gets τ and minGap that fit the gap it has, regained at
-    ``RELAX_RATE`` (SUMO's per-vehicle ``setTau`` / ``setMinGap``)."""
-    if ctl.relax_new:
-        for li in (1, 2):
-            row = rows[li]
-            for (xf, f), (xl, lead) in zip(row, row[1:], strict=False):
-                if f not in ctl.relax_new or f in ctl.owner or f in ctl.braking:
-                    continue
-                gap = xl - ctl.length[ctl.vtypes[lead]] - xf
-                if res[f][SPEED] > res[lead][SPEED] + 0.5:
-                    continue  # closing in: IDM's full caution is needed
-                v = max(res[f][SPEED], 1.0)
-                mg = min(ctl.min_gap, max(0.5, gap - 0.5))
-                tau = min(ctl.tau, max(0.1, (gap - mg) / v))
-                if tau < ctl.tau or mg < ctl.min_gap:
-                    ctl.relax[f] = (t, tau, mg)
-                    veh_api.setTau(f, tau)
-                    veh_api.setMinGap(f, mg)
-                    ctl.stats.relaxed += 1
-        ctl.relax_new.clear()
+    hard to restore its own gap at once.  ``vid``, handed back to SUMO now, gets τ and
+    minGap that fit the gap it has to its leader if it is closer than IDM's desired gap,
+    before SUMO's next step (a vehicle released by the shield before a step braked at
+    9 m/s² in that step when this waited for the step's end); regained in ``relax_gaps``.
+    Closing in too: IDM's Δv term still brakes for the closing speed, and the shield
+    released it in Inv; with its full τ IDM braked at 7.7 m/s² at 15 m, closing at 0.9 m/s."""
+    li = ctl.where(res, vid)[0]
+    row = ctl.rows[li]
+    i = next((j for j, (_, u) in enumerate(row) if u == vid), None)
+    if i is None or i + 1 >= len(row):
+        return
+    xf, (xl, lead) = row[i][0], row[i + 1]
+    gap = xl - ctl.length[ctl.vtypes[lead]] - xf
+    v = max(res[vid][SPEED], 1.0)
+    mg = min(ctl.min_gap, max(0.5, gap - 0.5))
+    tau = min(ctl.tau, max(0.1, (gap - mg) / v))
+    if tau < ctl.tau or mg < ctl.min_gap:
+        ctl.relax[vid] = (t, tau, mg)
+        veh_api.setTau(vid, tau)
+        veh_api.setMinGap(vid, mg)
+        ctl.stats.relaxed += 1
+
+
+def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows: LaneRows) -> None:
+    """The relaxed τ and minGap (``relax``) regained at ``RELAX_RATE``, no faster than the
+    gap opens (SUMO's per-vehicle ``setTau`` / ``setMinGap``)."""
     if ctl.relax and k % 10 == 0:
+        gaps = leader_gaps(ctl, rows)
         for vid, (t0, tau0, mg0) in list(ctl.relax.items()):
             if vid not in res:
                 del ctl.relax[vid]
@@ -93,7 +100,25 @@ def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, ro
                 continue
             tau = min(ctl.tau, tau0 + RELAX_RATE * (t - t0))
             mg = min(ctl.min_gap, mg0 + 2 * RELAX_RATE * (t - t0))
+            gap = gaps.get(vid)
+            if gap is not None:
+                # Regained no faster than the gap opens: a τ the gap is far from makes IDM
+                # brake beyond Table 1 decel (9 m/s² at 3.9 m and 26 m/s, seen at 1000/300).
+                v = max(res[vid][SPEED], 1.0)
+                mg = min(mg, max(mg0, gap - 0.5))
+                tau = min(tau, max(tau0, (gap - mg) / v) + RELAX_STEP)
             veh_api.setTau(vid, tau)
             veh_api.setMinGap(vid, mg)
             if tau >= ctl.tau and mg >= ctl.min_gap:
                 del ctl.relax[vid]
+
+
+def leader_gaps(ctl: Preemptive, rows: LaneRows) -> dict[str, float]:
+    """Bumper gap to the leader in its lane of every relaxed vehicle (the mainline lanes)."""
+    out: dict[str, float] = {}
+    for li in (1, 2):
+        row = rows[li]
+        for (xf, f), (xl, lead) in zip(row, row[1:], strict=False):
+            if f in ctl.relax:
+                out[f] = xl - ctl.length[ctl.vtypes[lead]] - xf
+    return out

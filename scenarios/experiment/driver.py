@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from mergeproof.scenarios.experiment.bookkeeping import decide_ramp, merged, relax_gaps
+from mergeproof.scenarios.experiment.bookkeeping import decide_ramp, merged, relax, relax_gaps
 from mergeproof.scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
 from mergeproof.scenarios.experiment.shielding import Move, Shield
 from mergeproof.scenarios.experiment.stats import ControlStats
@@ -66,7 +66,6 @@ class Preemptive:
         self.had_fallback: set[str] = set()
         self.merging: dict[str, str] = {}  # ramp vehicle under a plan -> its case path
         self.ramp_ids: set[str] = set()  # ramp vehicles not yet merged
-        self.relax_new: set[str] = set()
         self.relax: dict[str, tuple[float, float, float]] = {}  # vid -> (t0, tau0, minGap0)
         self.stats = ControlStats()
         self.domain_time = 0.0  # s spent in ``in_domain`` (not part of the deterministic summary)
@@ -229,7 +228,7 @@ class Preemptive:
         veh_api.setSpeed(vid, -1)
         veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
         if not on_ramp:
-            self.relax_new.add(vid)
+            relax(self, veh_api, vid, res, t)
         veh_api.setLaneChangeMode(vid, LC_MODE_PLAN if on_ramp else LC_MODE_DEFAULT)
 
     def adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int, release_at: float) -> Active:
