@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from mergeproof.scenarios.campaign import Campaign, split
 from mergeproof.scenarios.replay_result import FORMAT
 from mergeproof.scenarios.replay_run import CONTROLLERS, Observer, check_controller, merge_state, run_scenario
 from mergeproof.scenarios.replay_sumo import (
@@ -32,6 +33,7 @@ from mergeproof.scenarios.scenario import Scenario
 from mergeproof.strategies.plan import Plan
 
 ProgressFn = Callable[[int, int, str, dict[str, Any]], None]
+CHUNK = 4  # fewest files of a work unit on a worker
 
 
 class Replayer(Session):
@@ -56,27 +58,44 @@ def replay_scenario(scn: Scenario, controller: str, replayer: Replayer | None = 
         return rp.run(scn, controller)
 
 
+def replay_chunk(job: tuple[list[str], list[Scenario], str]) -> list[dict[str, Any]]:
+    """One work unit of ``replay_files``: scenarios (from the files named, which the
+    worker need not see) replayed in one libsumo session.  A replay starts from a fresh
+    ``load`` whatever ran before it in the session, so how the files are split into
+    chunks does not change any result."""
+    _, scns, controller = job
+    with Replayer() as rp:
+        return [rp.run(scn, controller) for scn in scns]
+
+
 def replay_files(
-    paths: list[str], controller: str, progress: ProgressFn | None = None
+    paths: list[str], controller: str, progress: ProgressFn | None = None, pool: Campaign | None = None
 ) -> list[dict[str, Any]]:
     """Replay every scenario file under ``paths``.  All files are loaded and validated
     first, so an ``InputError`` comes before anything is simulated.  Each result also
-    carries ``source`` (the file) and ``expect`` (its expected verdict or None)."""
+    carries ``source`` (the file) and ``expect`` (its expected verdict or None).
+    ``pool`` (``scenarios.campaign``) runs contiguous chunks of the files, one libsumo
+    session each, on its workers; the results come back in file order."""
     from mergeproof.scenarios.files import collect
     from mergeproof.scenarios.scenario import load
 
     check_controller(controller)
     files = collect(paths)
     scenarios = [load(p) for p in files]
+    pool = pool or Campaign()
+    # A libsumo session costs about five replays: chunks of at least CHUNK files, a few
+    # per slot so that the workers finish together (one session here in this process).
+    parts = 1 if pool.executor is None else min(4 * pool.slots, -(-len(files) // CHUNK))
+    chunks = split(list(zip(files, scenarios, strict=True)), parts)
+    jobs = [([p for p, _ in chunk], [scn for _, scn in chunk], controller) for chunk in chunks]
     out: list[dict[str, Any]] = []
-    with Replayer() as rp:
-        for i, (path, scn) in enumerate(zip(files, scenarios, strict=True)):
-            res = rp.run(scn, controller)
+    for chunk, results in zip(chunks, pool.map(replay_chunk, jobs, lambda j: ", ".join(j[0])), strict=True):
+        for (path, scn), res in zip(chunk, results, strict=True):
             res["source"] = path
             res["expect"] = scn.expect.get(controller)
             out.append(res)
             if progress is not None:
-                progress(i + 1, len(files), path, res)
+                progress(len(out), len(files), path, res)
     return out
 
 
@@ -92,6 +111,7 @@ __all__ = [
     "Track",
     "complete_lane_change",
     "merge_state",
+    "replay_chunk",
     "replay_files",
     "replay_scenario",
     "routes_xml",

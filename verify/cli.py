@@ -124,9 +124,12 @@ def _replay(args: argparse.Namespace) -> int:
     scenarios = [load(f) for f in files]
     replay_files = _lookup("mergeproof.scenarios.replay", "replay_files")
     many = len(files) > PROGRESS_THRESHOLD and sys.stderr.isatty()
-    results: list[dict[str, Any]] = replay_files(
-        files, args.controller, _Progress(sys.stderr) if many else None
-    )
+    from .campaign import from_args
+
+    with from_args(args, "replay") as pool:
+        results: list[dict[str, Any]] = replay_files(
+            files, args.controller, _Progress(sys.stderr) if many else None, pool
+        )
     if len(results) != len(files):
         raise RuntimeError(f"replay_files returned {len(results)} results for {len(files)} files")
 
@@ -157,6 +160,17 @@ def _add_controller(p: argparse.ArgumentParser, choices: tuple[str, ...] = CONTR
     p.add_argument(
         "--controller", choices=choices, default="reference", help="controller id (default: reference)"
     )
+
+
+def _add_workers(p: argparse.ArgumentParser, verb: str) -> None:
+    from mergeproof.scenarios.campaign import DEFAULT_WORKERS
+
+    p.add_argument("--workers", type=_positive_int, metavar="N", default=None,
+                   help="worker processes, each with its own libsumo / z3 "
+                        f"(default: {DEFAULT_WORKERS[verb]}); results are the same bytes for any N")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the work units on the Dask cluster of this scheduler (e.g. tcp://host:8786) "
+                        "instead of local processes")
 
 
 def _add_json(p: argparse.ArgumentParser) -> None:
@@ -214,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max", type=_positive_int, metavar="N", help="at most N counterexamples")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
     _add_json(p)
+    _add_workers(p, "corners")
     p.set_defaults(handler=_dispatch("mergeproof.verify.corners"))
 
     p = verbs.add_parser(
@@ -224,6 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("paths", nargs="+", metavar="FILE_OR_DIR", help="scenario file or directory")
     _add_controller(p)
     _add_json(p)
+    _add_workers(p, "replay")
     p.set_defaults(handler=_replay)
 
     p = verbs.add_parser(
@@ -235,6 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--examples", type=_positive_int, metavar="N", help="number of examples to try")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
     _add_json(p)
+    _add_workers(p, "fuzz")
     p.set_defaults(handler=_dispatch("mergeproof.verify.fuzz"))
 
     p = verbs.add_parser(
@@ -248,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--truck-share", metavar="F", default=None,
                    help="share of trucks (CAT) in the demand, in [0, 0.5] (default 0.2)")
     _add_json(p)
+    _add_workers(p, "reproduce")
     p.set_defaults(handler=_dispatch("mergeproof.scenarios.reproduce"))
     return parser
 

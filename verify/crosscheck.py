@@ -1,0 +1,202 @@
+"""``--cross-check``: a second opinion from cvc5 on every ``proved`` of the shape proofs.
+
+A ``proved`` is z3's *unsat* of queries built in the trusted core (``verify.core.rules``,
+asked through ``verify.search.Solver``).  Here each shape is proved again exactly as
+``prove`` does it (``explore_shape`` then ``discharge``, a fresh z3 context, resource
+limits, so the same queries and the same answers), with the proof's solver wrapped in a
+``Recorder`` that changes nothing it passes on and keeps, for every unsat answer, the
+SMT-LIB that z3 exports of that very assertion set (the domain and the query, as
+``rules.ask`` asserts them).  cvc5 then answers each of them from that text alone,
+through its own SMT-LIB parser:
+
+* ``unsat`` — cvc5 agrees;
+* ``sat`` — a DISAGREEMENT: the obligation it belongs to is named and the verb exits 1;
+* ``unknown`` (its resource limit or the wall-clock guard) — not cross-checked, counted.
+
+The unit of an instance's queries is every unsat answer z3 gave while that instance
+was being discharged (a superset of the ones its ``proved`` rests on: a closed-form
+try whose second half failed leaves an unsat that the status did not need).  Branch
+pruning during exploration (``coverage``) and the lemma proofs (``pair``, ``shield``)
+ask their own solvers and are not covered.
+
+The result is a key of its own, ``cross_check``, beside ``obligations`` in the
+``mergeproof.proof/1`` report (as ``lemmas`` is): the SPEC's obligation objects keep
+exactly their fields.  cvc5's budget is a resource limit (deterministic, like z3's),
+with a wall-clock guard; only ``seconds`` measure the machine.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import z3
+from mergeproof.scenarios.campaign import Campaign
+from mergeproof.strategies.params import DEFAULT, Params
+
+from .core.domain import Domain, Shape, for_controller
+from .core.engine import discharge, explore_shape, fresh_context
+
+CVC5_MS = 10_000  # wall-clock guard per query
+CVC5_RLIMIT = 1_000_000  # cvc5 resource units per query (deterministic budget; measured below)
+LOGIC = "QF_NRA"
+AGREES, DISAGREES, UNCHECKED = "agrees", "DISAGREES", "not_cross_checked"
+
+
+@dataclass
+class Instance:
+    """One proved obligation instance and the indices of its unsat queries."""
+
+    obligation: str
+    path: tuple[str, ...]
+    traffic: str
+    detail: str
+    queries: list[int]
+
+
+@dataclass
+class ShapeCheck:
+    """The cross-check of one shape: its proved instances and cvc5's answer to each query."""
+
+    shape: str
+    instances: list[Instance]
+    answers: list[str]
+    seconds: float = 0.0
+
+
+@dataclass
+class Recorder:
+    """The proof's solver, unchanged, with the SMT-LIB of every unsat answer kept.
+
+    Passed to ``discharge`` in place of the solver: every query still goes to it, and
+    its answer comes back untouched, so the statuses are the proof's own."""
+
+    solver: Any  # verify.search.Solver
+    texts: list[str] = field(default_factory=list)
+    index: dict[frozenset[int], int] = field(default_factory=dict)
+    since: list[int] = field(default_factory=list)  # unsat queries since the last finding
+
+    @property
+    def consts(self) -> Any:
+        return self.solver.consts
+
+    def check(self, fs: list[z3.BoolRef], short: bool = False, ms: int | None = None
+              ) -> tuple[str, z3.ModelRef | None]:
+        r, m = self.solver.check(fs, short, ms)
+        if r == "unsat":
+            key = frozenset(f.get_id() for f in fs)
+            k = self.index.get(key)
+            if k is None:
+                k = self.index[key] = len(self.texts)
+                self.texts.append(smt2(self.solver.domain, fs))
+            self.since.append(k)
+        return r, m
+
+    def oracle(self, cond: z3.BoolRef, axioms: list[z3.BoolRef], guards: list[z3.BoolRef]) -> str:
+        return self.solver.oracle(cond, axioms, guards)
+
+    def take(self) -> list[int]:
+        out = sorted(set(self.since))
+        self.since.clear()
+        return out
+
+
+def smt2(domain: list[z3.BoolRef], fs: list[z3.BoolRef]) -> str:
+    """The SMT-LIB z3 exports of the assertion set ``rules.ask`` checks."""
+    s = z3.SolverFor(LOGIC)
+    s.add(*domain)
+    s.add(*fs)
+    return s.to_smt2()
+
+
+def cvc5_answer(text: str, rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> str:
+    """cvc5's answer to an SMT-LIB query: "unsat", "sat" or "unknown"."""
+    import cvc5
+
+    tm = cvc5.TermManager()
+    slv = cvc5.Solver(tm)
+    slv.setOption("rlimit-per", str(rlimit))
+    slv.setOption("tlimit-per", str(ms))
+    slv.setLogic(LOGIC)
+    parser = cvc5.InputParser(slv)
+    parser.setStringInput(cvc5.InputLanguage.SMT_LIB_2_6, text, "query")
+    sm = parser.getSymbolManager()
+    result = None
+    while True:
+        cmd = parser.nextCommand()
+        if cmd.isNull():
+            break
+        if cmd.getCommandName() == "check-sat":
+            result = slv.checkSat()
+        else:
+            cmd.invoke(slv, sm)
+    if result is None:
+        raise ValueError("the exported query has no check-sat")
+    return "unsat" if result.isUnsat() else "sat" if result.isSat() else "unknown"
+
+
+def check_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> ShapeCheck:
+    """Prove one shape as ``prove`` does, recording its unsat queries; cvc5 answers each."""
+    controller, shape, dom, P, timeout_ms, rlimit, ms = job
+    t0 = time.perf_counter()
+    fresh_context()
+    solver, paths = explore_shape(controller, shape, dom, P, timeout_ms)
+    rec = Recorder(solver)
+    instances = []
+    for f in discharge(controller, shape, dom, P, None, timeout_ms, (rec, paths)):  # type: ignore[arg-type]
+        qs = rec.take()
+        if f.status == "proved":
+            instances.append(Instance(f.obligation, f.path, f.traffic, f.detail, qs))
+    answers = [cvc5_answer(t, rlimit, ms) for t in rec.texts]
+    return ShapeCheck(shape.key, instances, answers, time.perf_counter() - t0)
+
+
+def cross_check(controller: str, shape_list: list[Shape] | None = None, pool: Campaign | None = None,
+                dom: Domain | None = None, P: Params = DEFAULT, timeout_ms: int = 10_000,
+                rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> dict[str, Any]:
+    """The ``cross_check`` object of a proof report (shapes in order, whatever the executor)."""
+    import cvc5
+
+    dom = dom or Domain()
+    t0 = time.perf_counter()
+    jobs = [(controller, s, dom, P, timeout_ms, rlimit, ms) for s in for_controller(controller, shape_list)]
+    done = list((pool or Campaign()).map(check_shape, jobs, lambda j: f"shape {j[1].key}"))
+    return summarise(done, cvc5.__version__ if hasattr(cvc5, "__version__") else "cvc5", rlimit, ms,
+                     time.perf_counter() - t0)
+
+
+def summarise(done: Iterable[ShapeCheck], version: str, rlimit: int, ms: int, seconds: float
+              ) -> dict[str, Any]:
+    by: dict[tuple[str, tuple[str, ...], str], dict[str, Any]] = {}
+    counts = {"unsat": 0, "sat": 0, "unknown": 0}
+    disagreements = []
+    for sc in done:
+        for a in sc.answers:
+            counts[a] += 1
+        for inst in sc.instances:
+            e = by.setdefault((inst.obligation, inst.path, inst.traffic), {
+                "id": inst.obligation, "path": list(inst.path), "traffic": inst.traffic, "instances": 0,
+                "queries": 0, "unsat": 0, "sat": 0, "unknown": 0})
+            e["instances"] += 1
+            for q in inst.queries:
+                a = sc.answers[q]
+                e["queries"] += 1
+                e[a] += 1
+                if a == "sat":
+                    disagreements.append({"id": inst.obligation, "path": list(inst.path),
+                                          "traffic": inst.traffic, "detail": inst.detail, "shape": sc.shape})
+    entries = []
+    for _, e in sorted(by.items(), key=lambda kv: (kv[0][1], kv[0][0], kv[0][2])):
+        e["status"] = DISAGREES if e["sat"] else UNCHECKED if e["unknown"] else AGREES
+        entries.append(e)
+    return {"solver": f"cvc5 {version}", "logic": LOGIC, "rlimit_per_query": rlimit, "guard_ms": ms,
+            "queries": counts, "obligations": entries, "disagreements": disagreements,
+            "summary": {k: sum(1 for e in entries if e["status"] == k)
+                        for k in (AGREES, DISAGREES, UNCHECKED)},
+            "seconds": round(seconds, 1)}
+
+
+__all__ = ["AGREES", "DISAGREES", "UNCHECKED", "Recorder", "ShapeCheck", "check_shape", "cross_check",
+           "cvc5_answer", "smt2", "summarise"]
