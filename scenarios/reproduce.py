@@ -4,7 +4,8 @@ Nine flow combinations × {none, preemptive} × K seeds, plus the no-ramp floor 
 with ramp flow 0 at each mainline flow, the same K seeds) and the truck-share sensitivity
 (one combination, both strategies, ``SENSITIVITY_SHARES``, the first ``sens_seeds`` seeds;
 the runs it shares with the main table are not repeated), spread over ≤ 2 spawned
-processes (libsumo runs one simulation per process).  SUMO's ssm device equips every
+processes (libsumo runs one simulation per process; ``--workers``, or a Dask cluster with
+``--scheduler``).  SUMO's ssm device equips every
 vehicle in the first ``ssm_seeds`` seeds of the main table and of the sensitivity runs
 (``scenarios.experiment.ssm``).  Writes
 ``table2.json`` (``mergeproof.table2/1``), ``README.md`` and the figures to
@@ -26,7 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mergeproof.scenarios.campaign import DEFAULT_WORKERS, campaign
 from mergeproof.scenarios.errors import InputError
 from mergeproof.scenarios.experiment import RunSpec
 from mergeproof.scenarios.experiment import run as run_one
@@ -46,7 +47,7 @@ from mergeproof.strategies.params import DEFAULT
 
 FORMAT = "mergeproof.table2/1"
 FULL_DIR, QUICK_DIR = Path("reports/paper"), Path("reports/paper-quick")
-WORKERS = 2
+WORKERS = DEFAULT_WORKERS["reproduce"]
 # Table 2 of the paper: mainline delay (s) uncontrolled, preemptive, improvement (%).
 PAPER_TABLE2 = {
     (1000, 300): (3.59, 0.97, 72.98), (1000, 500): (4.79, 1.30, 72.86), (1000, 600): (4.39, 1.22, 72.21),
@@ -110,6 +111,10 @@ def _work(spec: RunSpec) -> dict[str, Any]:
     return run_one(spec)
 
 
+def _label(s: RunSpec) -> str:
+    return f"run {s.mainline}/{s.ramp} {s.strategy} seed {s.seed} trucks {s.truck_share}"
+
+
 def specs(cfg: Config) -> list[RunSpec]:
     """Every run: the main table, the floors and the sensitivity rows, each run once."""
     want: dict[tuple[int, int, str, int, float], RunSpec] = {}
@@ -141,11 +146,13 @@ def specs(cfg: Config) -> list[RunSpec]:
     return out
 
 
-def execute(todo: list[RunSpec], workers: int = WORKERS, progress: bool = True) -> list[dict[str, Any]]:
-    ctx = mp.get_context("spawn")
+def execute(todo: list[RunSpec], workers: int = WORKERS, progress: bool = True,
+            scheduler: str | None = None) -> list[dict[str, Any]]:
+    """Every run, one work unit each (``scenarios.campaign``), results in ``todo`` order:
+    a run's seed is in its spec, so no result depends on the worker that ran it."""
     out: list[dict[str, Any]] = []
-    with ctx.Pool(min(workers, len(todo))) as pool:
-        for i, res in enumerate(pool.imap_unordered(_work, todo), 1):
+    with campaign(min(workers, len(todo)), scheduler) as pool:
+        for i, res in enumerate(pool.map(_work, todo, _label), 1):
             out.append(res)
             if progress:
                 s = res["spec"]
@@ -258,7 +265,8 @@ def run(args: Any) -> int:
     load0 = round(os.getloadavg()[0], 2)
     version = controller_version()  # before the workers import strategies/
     t0 = time.perf_counter()
-    results = execute(specs(cfg))
+    workers = getattr(args, "workers", None) or WORKERS
+    results = execute(specs(cfg), workers, scheduler=getattr(args, "scheduler", None))
     wall = time.perf_counter() - t0
     doc = table(results, cfg)
     doc["controller"] = version

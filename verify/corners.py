@@ -17,14 +17,15 @@ neither has one whose file would make ``plan()`` take another path: both are cou
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import sys
 import time
+from contextlib import nullcontext
 from fractions import Fraction
 from pathlib import Path
 
 import z3
 from mergeproof.scenarios.atomic import write_atomic
+from mergeproof.scenarios.campaign import Campaign, campaign
 from mergeproof.scenarios.scenario import dumps, validate
 from mergeproof.strategies.params import DEFAULT, Params
 from mergeproof.strategies.state import first_candidate
@@ -157,14 +158,15 @@ def model_state(m: z3.ModelRef, names: list[str]) -> dict[str, Fraction]:
 
 def corners(controller: str, max_per: int = 3, seed: int = 0, dom: Domain | None = None, P: Params = DEFAULT,
             workers: int = 2, timeout_ms: int = 10_000, shape_list: list[Shape] | None = None,
-            progress=None) -> list[dict]:  # noqa: ANN001
+            progress=None, pool: Campaign | None = None) -> list[dict]:  # noqa: ANN001
+    """Per-shape jobs (each in a fresh z3 context, so a shape's findings do not depend on
+    where it ran), merged in shape order: the same for any ``workers`` or ``pool``."""
     dom = dom or Domain()
     todo = for_controller(controller, shape_list or None)
     jobs = [(controller, s, dom, P, max_per, seed, timeout_ms) for s in todo]
     out: list[dict] = []
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(workers) as pool:
-        for i, found in enumerate(pool.imap(corners_shape, jobs)):
+    with nullcontext(pool) if pool is not None else campaign(workers) as c:
+        for i, found in enumerate(c.map(corners_shape, jobs, lambda j: f"shape {j[1].key}")):
             out += found
             if progress:
                 progress(i + 1, len(jobs))
@@ -264,6 +266,7 @@ def write_scenarios(rep: dict, out: Path) -> list[Path]:
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
+    from .campaign import from_args
     from .cli import print_json
 
     def bar(i: int, n: int) -> None:
@@ -272,7 +275,8 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
 
     t0 = time.perf_counter()
     dom = Domain()
-    found = corners(args.controller, args.max or 3, args.seed or 0, dom, progress=bar)
+    with from_args(args, "corners") as pool:
+        found = corners(args.controller, args.max or 3, args.seed or 0, dom, progress=bar, pool=pool)
     rep = report(args.controller, found, time.perf_counter() - t0, dom, DEFAULT)
     out = Path(args.out or f"reports/corners/{args.controller}")
     files = write_scenarios(rep, out)

@@ -20,6 +20,7 @@ from pathlib import Path
 from hypothesis import HealthCheck, Phase, given, seed, settings
 from hypothesis import strategies as st
 from mergeproof.scenarios.atomic import write_atomic
+from mergeproof.scenarios.campaign import Campaign
 from mergeproof.scenarios.scenario import dumps, validate
 from mergeproof.strategies.arith import ExactArith, Num, Undecided, Undefined
 from mergeproof.strategies.controllers import decide_or_fallback
@@ -44,7 +45,7 @@ def _decimal(lo: Fraction, hi: Fraction) -> st.SearchStrategy[Fraction]:
     return st.integers(a, b).map(lambda k: Fraction(k, 100))
 
 
-def states(dom: Domain, P: Params, controller: str = "reference"
+def states(dom: Domain, P: Params, controller: str = "reference", todo: list[Shape] | None = None
            ) -> st.SearchStrategy[tuple[Shape, dict[str, Fraction]]]:
     def for_shape(shape: Shape) -> st.SearchStrategy[tuple[Shape, dict[str, Fraction]]]:
         names = state_names(shape)
@@ -52,7 +53,7 @@ def states(dom: Domain, P: Params, controller: str = "reference"
                                else dom.main_x if n.endswith(".x") else dom.main_v)) for n in names}
         return st.fixed_dictionaries(parts).filter(lambda v: in_domain(shape, dom, P, v)).map(
             lambda v: (shape, v))
-    return st.sampled_from(for_controller(controller)).flatmap(for_shape)
+    return st.sampled_from(for_controller(controller, todo)).flatmap(for_shape)
 
 
 @dataclass(frozen=True)
@@ -127,11 +128,13 @@ def confirm(controller: str, shape: Shape, values: dict[str, Fraction], dom: Dom
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
+    from .campaign import from_args
     from .cli import print_json
 
     dom = Domain()
     out = Path(getattr(args, "out", None) or f"reports/fuzz/{args.controller}")
-    found = search(args.controller, args.examples or 300, args.seed or 0, dom, DEFAULT)
+    with from_args(args, "fuzz") as pool:
+        found = search(args.controller, args.examples or 300, args.seed or 0, dom, DEFAULT, pool)
     files = []
     for f in found:
         if f["scenario"] is None:
@@ -153,16 +156,41 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     return 1 if found else 0
 
 
-def search(controller: str, examples: int, seed_: int, dom: Domain, P: Params) -> list[dict]:
-    """Hypothesis search: each round finds and shrinks one new violated (obligation, path)."""
+#: The search is split into this many parts, a fixed share of the shapes each, whatever
+#: ``--workers`` is: each part's rounds are sequential (a round looks for what the earlier
+#: ones have not found), the parts are independent and merged in their order.
+PARTS = 4
+
+
+def search(controller: str, examples: int, seed_: int, dom: Domain, P: Params, pool: Campaign | None = None,
+           rounds: int = ROUNDS) -> list[dict]:
+    """Hypothesis search of every part (``search_part``: shapes k, k + PARTS, ...; seed
+    ``seed_ * PARTS + k``; ``examples / PARTS`` examples a round), merged in part order: a
+    (obligation, path, traffic) keeps its first finding, unless a later one has a scenario
+    where it has none.  The same bytes for any executor."""
+    todo = for_controller(controller)
+    jobs = [(controller, -(-examples // PARTS), seed_ * PARTS + k, dom, P, todo[k::PARTS], rounds)
+            for k in range(PARTS) if todo[k::PARTS]]
     found: dict[tuple[str, tuple[str, ...], str], dict] = {}
-    for rnd in range(ROUNDS):
+    for part in (pool or Campaign()).map(search_part, jobs, lambda j: f"fuzz part seed {j[2]}"):
+        for f in part:
+            key = (f["obligation"], f["path"], f["traffic"])
+            if key not in found or (found[key]["scenario"] is None and f["scenario"] is not None):
+                found[key] = f
+    return list(found.values())
+
+
+def search_part(job: tuple[str, int, int, Domain, Params, list[Shape], int]) -> list[dict]:
+    """One part: each of its rounds finds and shrinks one new violated (obligation, path)."""
+    controller, examples, seed_, dom, P, todo, rounds = job
+    found: dict[tuple[str, tuple[str, ...], str], dict] = {}
+    for rnd in range(rounds):
         box: list = []
 
         @settings(max_examples=examples, database=None, deadline=None,
                   suppress_health_check=list(HealthCheck), phases=[Phase.generate, Phase.shrink])
         @seed(seed_ * 7919 + rnd)
-        @given(states(dom, P, controller))
+        @given(states(dom, P, controller, todo))
         def prop(sv: tuple[Shape, dict[str, Fraction]]) -> None:
             shape, values = sv
             # A braking key found only with a planned leader stays open for a scriptable one.
@@ -213,4 +241,4 @@ def finding(controller: str, shape: Shape, values: dict[str, Fraction], v: Viola
     return out
 
 
-__all__ = ["Violation", "confirm", "finding", "run", "search", "states", "violations"]
+__all__ = ["PARTS", "Violation", "confirm", "finding", "run", "search", "search_part", "states", "violations"]
