@@ -23,6 +23,7 @@ from . import report_md
 from .agreement import measure
 from .core.domain import Domain
 from .corners import corners, report, write_scenarios
+from .crosscheck import cross_checked
 from .prove import prove
 
 CORPUS = Path("scenarios/corpus")
@@ -67,6 +68,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
         proof["domain"]["PARTIAL RUN"] = (f"only shapes {sel[0]}-{sel[1]} of {len(shapes())}: "
                                          + "; ".join(s.key for s in todo))
     timings["prove_reference_s"] = round(time.perf_counter() - t0, 1)
+    disagree = cross_checked(args, proof, todo if sel else None)
 
     _say("[2/4] corner cases of paper")
     t0 = time.perf_counter()
@@ -111,6 +113,8 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
             f"float and exact plan() disagree on {agree['disagree']} of {agree['in_domain']} states "
             f"({agree['unsafe']} in the unsafe direction)")
         result["verdict"]["ok"] = False
+    result["verdict"]["shortfalls"] += disagree
+    result["verdict"]["ok"] = result["verdict"]["ok"] and not disagree
     if sel:
         short = f"partial run: {len(todo)} of {len(shapes())} shapes proved"
         result["verdict"]["shortfalls"].insert(0, short)

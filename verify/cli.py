@@ -173,6 +173,12 @@ def _add_workers(p: argparse.ArgumentParser, verb: str) -> None:
                         "instead of local processes")
 
 
+def _add_cross_check(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cross-check", action="store_true",
+                   help="re-check every proved query with cvc5 from z3's SMT-LIB (key `cross_check` of the "
+                        "report); a disagreement is a shortfall (exit 1)")
+
+
 def _add_json(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the machine-readable form")
 
@@ -207,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
                    help="only neighbourhood shapes A..B of verify.core.domain.shapes() (a partial run, "
                         "labelled as such in every report); default: all")
+    _add_cross_check(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.check"))
 
     p = verbs.add_parser(
@@ -216,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--case", choices=CASES, metavar="ID", help="only obligations of paths through this case")
     p.add_argument("--obligation", choices=OBLIGATIONS, metavar="ID", help="only this obligation")
     _add_json(p)
+    _add_cross_check(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.prove"))
 
     p = verbs.add_parser(

@@ -27,6 +27,7 @@ with a wall-clock guard; only ``seconds`` measure the machine.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -36,6 +37,7 @@ import z3
 from mergeproof.scenarios.campaign import Campaign
 from mergeproof.strategies.params import DEFAULT, Params
 
+from .campaign import from_args
 from .core.domain import Domain, Shape, for_controller
 from .core.engine import discharge, explore_shape, fresh_context
 
@@ -198,5 +200,34 @@ def summarise(done: Iterable[ShapeCheck], version: str, rlimit: int, ms: int, se
             "seconds": round(seconds, 1)}
 
 
-__all__ = ["AGREES", "DISAGREES", "UNCHECKED", "Recorder", "ShapeCheck", "check_shape", "cross_check",
-           "cvc5_answer", "smt2", "summarise"]
+def attach(report: dict[str, Any], controller: str, shape_list: list[Shape] | None = None,
+           pool: Campaign | None = None) -> list[str]:
+    """Cross-check a proof report in place (its ``cross_check`` key); the shortfalls: one
+    line per disagreement, naming the obligation, its path and model and the shape."""
+    cc = report["cross_check"] = cross_check(controller, shape_list, pool)
+    return [f"cvc5 DISAGREES: {d['id']} ({d['traffic']}) on {' > '.join(d['path'])} [{d['detail']}], "
+            f"shape {d['shape']}: z3 unsat, cvc5 sat" for d in cc["disagreements"]]
+
+
+def describe(cc: dict[str, Any]) -> str:
+    """One line: how many proved instances cvc5 agrees with, and what it could not answer."""
+    s, q = cc["summary"], cc["queries"]
+    return (f"cross-check ({cc['solver']}): {s[AGREES]} obligations agree, {s[DISAGREES]} DISAGREE, "
+            f"{s[UNCHECKED]} not cross-checked; queries: {q['unsat']} unsat, {q['sat']} sat, "
+            f"{q['unknown']} unknown of {sum(q.values())}")
+
+
+def cross_checked(args: Any, report: dict[str, Any], shape_list: list[Shape] | None) -> list[str]:
+    """``--cross-check``: cvc5's second opinion (``verify.crosscheck``) on stderr and in
+    ``report``; the disagreements."""
+    if not getattr(args, "cross_check", False):
+        return []
+    with from_args(args, "prove") as pool:
+        out = attach(report, report["controller"], shape_list, pool)
+    for line in [describe(report["cross_check"]), *out]:
+        print(line, file=sys.stderr)
+    return out
+
+
+__all__ = ["AGREES", "DISAGREES", "UNCHECKED", "Recorder", "ShapeCheck", "attach", "check_shape",
+           "cross_check", "cross_checked", "cvc5_answer", "describe", "smt2", "summarise"]

@@ -329,12 +329,16 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
             print(f"\r  proving shape {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
     report, _ = prove(args.controller, case=args.case, obligation=args.obligation, progress=bar)
+    from .crosscheck import cross_checked
+
+    disagree = cross_checked(args, report, None)
     if args.json:
         print_json(report)
     else:
         print_text(report)
     lemmas_ok = all(e["status"] == "proved" for e in report.get("lemmas", []))
-    return 0 if report["summary"]["proved"] == len(report["obligations"]) and lemmas_ok else 1
+    ok = report["summary"]["proved"] == len(report["obligations"]) and lemmas_ok and not disagree
+    return 0 if ok else 1
 
 
 def print_text(report: dict) -> None:
