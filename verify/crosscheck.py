@@ -201,10 +201,10 @@ def summarise(done: Iterable[ShapeCheck], version: str, rlimit: int, ms: int, se
 
 
 def attach(report: dict[str, Any], controller: str, shape_list: list[Shape] | None = None,
-           pool: Campaign | None = None) -> list[str]:
+           pool: Campaign | None = None, rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> list[str]:
     """Cross-check a proof report in place (its ``cross_check`` key); the shortfalls: one
     line per disagreement, naming the obligation, its path and model and the shape."""
-    cc = report["cross_check"] = cross_check(controller, shape_list, pool)
+    cc = report["cross_check"] = cross_check(controller, shape_list, pool, rlimit=rlimit, ms=ms)
     return [f"cvc5 DISAGREES: {d['id']} ({d['traffic']}) on {' > '.join(d['path'])} [{d['detail']}], "
             f"shape {d['shape']}: z3 unsat, cvc5 sat" for d in cc["disagreements"]]
 
