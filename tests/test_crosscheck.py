@@ -81,7 +81,7 @@ def test_an_unanswered_query_is_counted_not_cross_checked() -> None:
 def shape0() -> ShapeCheck:
     from mergeproof.verify.crosscheck import CVC5_RLIMIT
 
-    return check_shape(("reference", shapes()[0], Domain(), DEFAULT, 10_000, CVC5_RLIMIT, GUARD_MS))
+    return check_shape(("reference", shapes()[0], Domain(), DEFAULT, 10_000, CVC5_RLIMIT, GUARD_MS, None))
 
 
 def test_every_proved_query_of_a_shape_is_unsat_for_cvc5(shape0: ShapeCheck) -> None:
@@ -95,7 +95,7 @@ def test_the_recording_changes_no_status() -> None:
 
     job = ("reference", shapes()[1], Domain(), DEFAULT, None, 10_000)
     plain = [(f.obligation, f.path, f.traffic, f.detail, f.status) for f in prove_shape(job).findings]
-    sc = check_shape(("reference", shapes()[1], Domain(), DEFAULT, 10_000, 1, 1))
+    sc = check_shape(("reference", shapes()[1], Domain(), DEFAULT, 10_000, 1, 1, None))
     proved = [(f[0], f[1], f[2], f[3]) for f in plain if f[4] == "proved"]
     assert proved and proved == [(i.obligation, i.path, i.traffic, i.detail) for i in sc.instances]
 

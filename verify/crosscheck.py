@@ -139,45 +139,57 @@ def cvc5_answer(text: str, rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> str:
     return "unsat" if result.isUnsat() else "sat" if result.isSat() else "unknown"
 
 
-def check_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> ShapeCheck:
-    """Prove one shape as ``prove`` does, recording its unsat queries; cvc5 answers each."""
-    controller, shape, dom, P, timeout_ms, rlimit, ms = job
+def check_shape(job: tuple[str, Shape, Domain, Params, int, int, int, frozenset[str] | None]) -> ShapeCheck:
+    """Prove one shape as ``prove`` does (``only``: its obligations, as ``prove_shape``
+    takes them), recording its unsat queries; cvc5 answers each one of a ``proved``."""
+    controller, shape, dom, P, timeout_ms, rlimit, ms, only = job
     t0 = time.perf_counter()
     fresh_context()
     solver, paths = explore_shape(controller, shape, dom, P, timeout_ms)
     rec = Recorder(solver)
     instances = []
-    for f in discharge(controller, shape, dom, P, None, timeout_ms, (rec, paths)):  # type: ignore[arg-type]
+    for f in discharge(controller, shape, dom, P, set(only) if only else None, timeout_ms,
+                       (rec, paths)):  # type: ignore[arg-type]
         qs = rec.take()
         if f.status == "proved":
             instances.append(Instance(f.obligation, f.path, f.traffic, f.detail, qs))
-    answers = [cvc5_answer(t, rlimit, ms) for t in rec.texts]
+    # Only the queries of proved instances, numbered anew in order of first use.
+    used = sorted({q for inst in instances for q in inst.queries})
+    renumber = {q: k for k, q in enumerate(used)}
+    for inst in instances:
+        inst.queries = [renumber[q] for q in inst.queries]
+    answers = [cvc5_answer(rec.texts[q], rlimit, ms) for q in used]
     return ShapeCheck(shape.key, instances, answers, time.perf_counter() - t0)
 
 
 def cross_check(controller: str, shape_list: list[Shape] | None = None, pool: Campaign | None = None,
+                only: frozenset[str] | None = None, case: str | None = None,
                 dom: Domain | None = None, P: Params = DEFAULT, timeout_ms: int = 10_000,
                 rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> dict[str, Any]:
-    """The ``cross_check`` object of a proof report (shapes in order, whatever the executor)."""
+    """The ``cross_check`` object of a proof report (shapes in order, whatever the executor);
+    ``only`` and ``case`` as ``prove`` took them (obligations proved, paths reported)."""
     import cvc5
 
     dom = dom or Domain()
     t0 = time.perf_counter()
-    jobs = [(controller, s, dom, P, timeout_ms, rlimit, ms) for s in for_controller(controller, shape_list)]
+    jobs = [(controller, s, dom, P, timeout_ms, rlimit, ms, only)
+            for s in for_controller(controller, shape_list)]
     done = list((pool or Campaign()).map(check_shape, jobs, lambda j: f"shape {j[1].key}"))
-    return summarise(done, cvc5.__version__ if hasattr(cvc5, "__version__") else "cvc5", rlimit, ms,
-                     time.perf_counter() - t0)
+    return summarise(done, cvc5.__version__, rlimit, ms, time.perf_counter() - t0, case)
 
 
-def summarise(done: Iterable[ShapeCheck], version: str, rlimit: int, ms: int, seconds: float
-              ) -> dict[str, Any]:
+def summarise(done: Iterable[ShapeCheck], version: str, rlimit: int, ms: int, seconds: float,
+              case: str | None = None) -> dict[str, Any]:
+    """Per (obligation, path, traffic): agrees, DISAGREES or not_cross_checked; the counts of
+    cvc5's answers; every disagreement with its shape (only paths through ``case``, if given)."""
     by: dict[tuple[str, tuple[str, ...], str], dict[str, Any]] = {}
     counts = {"unsat": 0, "sat": 0, "unknown": 0}
     disagreements = []
     for sc in done:
-        for a in sc.answers:
-            counts[a] += 1
-        for inst in sc.instances:
+        kept = [inst for inst in sc.instances if case is None or case in inst.path]
+        for q in sorted({q for inst in kept for q in inst.queries}):
+            counts[sc.answers[q]] += 1
+        for inst in kept:
             e = by.setdefault((inst.obligation, inst.path, inst.traffic), {
                 "id": inst.obligation, "path": list(inst.path), "traffic": inst.traffic, "instances": 0,
                 "queries": 0, "unsat": 0, "sat": 0, "unknown": 0})
@@ -201,10 +213,11 @@ def summarise(done: Iterable[ShapeCheck], version: str, rlimit: int, ms: int, se
 
 
 def attach(report: dict[str, Any], controller: str, shape_list: list[Shape] | None = None,
-           pool: Campaign | None = None, rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> list[str]:
+           pool: Campaign | None = None, only: frozenset[str] | None = None, case: str | None = None,
+           rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> list[str]:
     """Cross-check a proof report in place (its ``cross_check`` key); the shortfalls: one
     line per disagreement, naming the obligation, its path and model and the shape."""
-    cc = report["cross_check"] = cross_check(controller, shape_list, pool, rlimit=rlimit, ms=ms)
+    cc = report["cross_check"] = cross_check(controller, shape_list, pool, only, case, rlimit=rlimit, ms=ms)
     return [f"cvc5 DISAGREES: {d['id']} ({d['traffic']}) on {' > '.join(d['path'])} [{d['detail']}], "
             f"shape {d['shape']}: z3 unsat, cvc5 sat" for d in cc["disagreements"]]
 
@@ -222,8 +235,13 @@ def cross_checked(args: Any, report: dict[str, Any], shape_list: list[Shape] | N
     ``report``; the disagreements."""
     if not getattr(args, "cross_check", False):
         return []
+    ob = getattr(args, "obligation", None)
+    if ob == "shield":  # the shield's own proof only: no shape was proved
+        shape_list = []
+    # As ``prove`` narrows the work (merge.proved rests on every obligation).
+    only = frozenset([ob]) if ob and ob != "merge.proved" else None
     with from_args(args, "prove") as pool:
-        out = attach(report, report["controller"], shape_list, pool)
+        out = attach(report, report["controller"], shape_list, pool, only, getattr(args, "case", None))
     for line in [describe(report["cross_check"]), *out]:
         print(line, file=sys.stderr)
     return out
