@@ -3,6 +3,7 @@ workers, in-process, in worker processes and on a Dask cluster; worker errors as
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -136,3 +137,22 @@ def test_no_scheduler_at_the_address_is_one_line_exit_2(capsys: pytest.CaptureFi
     assert main(["replay", FILES[0], "--scheduler", "tcp://127.0.0.1:9"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "--scheduler" in err
+
+
+@pytest.mark.sumo
+def test_reproduce_runs_are_the_same_for_any_workers() -> None:
+    from mergeproof.scenarios.experiment import RunSpec
+    from mergeproof.scenarios.reproduce import execute
+
+    todo = [RunSpec(1000, 300, strategy, seed, 10.0, 40.0) for strategy in ("none", "preemptive")
+            for seed in (0, 1)]
+
+    def measured(results: list[dict]) -> str:
+        # the *_s keys measure the machine, not the run; NaN (no ramp vehicle done) as text
+        return json.dumps([{k: v for k, v in r.items() if not k.endswith("_s")} for r in results],
+                          sort_keys=True)
+
+    one = execute(todo, 1, progress=False)
+    two = execute(todo, 2, progress=False)
+    assert [r["spec"]["seed"] for r in one] == [0, 1, 0, 1]
+    assert measured(one) == measured(two)
