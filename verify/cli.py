@@ -18,32 +18,19 @@ from mergeproof.scenarios.errors import InputError
 from mergeproof.strategies.cases import CASE_IDS
 from mergeproof.strategies.controllers import CONTROLLERS as PLANNERS
 
+from mergeproof import __version__
+
 from .core.obligations import OBLIGATIONS
 
 # `none` is SUMO's IDM + LC2013: it has no plan to prove or falsify.
 PLANNING_CONTROLLERS = PLANNERS
 CONTROLLERS = (*PLANNERS, "none")
 CASES = CASE_IDS
-# SPEC §5 keys, in SPEC order: `--json` prints exactly these.
-REPLAY_KEYS = (
-    "format",
-    "scenario",
-    "controller",
-    "sumo",
-    "path",
-    "verdict",
-    "merged",
-    "merge_time",
-    "merge_x",
-    "min_gap",
-    "collisions",
-    "gap_violations",
-    "emergency_braking",
-    "decisions",
-    "shield",
-    "plan_divergence_m",
-)
-PROGRESS_THRESHOLD = 5
+#: Where ``corners`` and ``fuzz`` write by default: not ``reports/``, whose committed files
+#: only ``check`` regenerates.
+OUT_ROOT = "mergeproof-out"
+MAX_PER_KEY = 3  # corners: counterexamples per (obligation, path, traffic model)
+FUZZ_EXAMPLES = 300  # fuzz: Hypothesis examples per round
 
 
 def print_json(obj: object, out: TextIO | None = None) -> None:
@@ -94,71 +81,14 @@ def _dispatch(module: str) -> Callable[[argparse.Namespace], int]:
     return handler
 
 
-class _Progress:
-    """A one-line progress bar on stderr, only for a person watching a long replay."""
-
-    def __init__(self, stream: TextIO, width: int = 30) -> None:
-        self.stream = stream
-        self.width = width
-
-    def __call__(self, done: int, total: int) -> None:
-        filled = self.width * done // max(total, 1)
-        self.stream.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {done}/{total}")
-        if done >= total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
-def _min_gap_text(result: dict[str, Any]) -> str:
-    gap = result.get("min_gap")
-    value = gap.get("value") if isinstance(gap, dict) else None
-    return "min_gap=n/a" if value is None else f"min_gap={value:.2f}m"
-
-
-def _replay(args: argparse.Namespace) -> int:
-    from mergeproof.scenarios.files import collect
-    from mergeproof.scenarios.scenario import load
-
-    files = collect(args.paths)
-    # Validate every file before simulating any: a broken file means nothing is simulated.
-    scenarios = [load(f) for f in files]
-    replay_files = _lookup("mergeproof.scenarios.replay", "replay_files")
-    many = len(files) > PROGRESS_THRESHOLD and sys.stderr.isatty()
-    from .campaign import from_args
-
-    with from_args(args, "replay") as pool:
-        results: list[dict[str, Any]] = replay_files(
-            files, args.controller, _Progress(sys.stderr) if many else None, pool
-        )
-    if len(results) != len(files):
-        raise RuntimeError(f"replay_files returned {len(results)} results for {len(files)} files")
-
-    short = False
-    lines: list[str] = []
-    for path, scn, result in zip(files, scenarios, results, strict=True):
-        expected = result.get("expect", scn.expect.get(args.controller))
-        verdict = result["verdict"]
-        # An expectation decides on its own: a corpus file may expect `collision` for `paper`.
-        ok = verdict == expected if expected is not None else verdict == "safe"
-        short = short or not ok
-        line = f"{result.get('scenario', scn.name)}  {path}  {verdict}  {_min_gap_text(result)}"
-        if expected is not None:
-            line += f"  (expected {expected}: {'ok' if ok else 'MISMATCH'})"
-        lines.append(line)
-
-    if args.json:
-        docs = [{k: r[k] for k in REPLAY_KEYS} for r in results]
-        # One file named directly gives one object; anything that may expand to several, a list.
-        single = len(args.paths) == 1 and len(files) == 1 and files[0] == args.paths[0]
-        print_json(docs[0] if single else docs)
-    else:
-        sys.stdout.write("".join(line + "\n" for line in lines))
-    return 1 if short else 0
+def _ids(ids: Sequence[str]) -> str:
+    return ", ".join(ids)
 
 
 def _add_controller(p: argparse.ArgumentParser, choices: tuple[str, ...] = CONTROLLERS) -> None:
     p.add_argument(
-        "--controller", choices=choices, default="reference", help="controller id (default: reference)"
+        "--controller", choices=choices, default="reference", metavar="C",
+        help=f"controller id: {_ids(choices)} (default: reference)",
     )
 
 
@@ -177,6 +107,12 @@ def _add_cross_check(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cross-check", action="store_true",
                    help="re-check every proved query with cvc5 from z3's SMT-LIB (key `cross_check` of the "
                         "report); a disagreement is a shortfall (exit 1)")
+
+
+def _add_shapes(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
+                   help=f"only neighbourhood shapes A..B (0-based, inclusive) of verify.core.domain.shapes() "
+                        f"(a partial run, labelled as such in {what}); default: all")
 
 
 def _add_json(p: argparse.ArgumentParser) -> None:
@@ -200,6 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Prove, falsify and replay a preemptive cooperative on-ramp merging strategy.",
         epilog="Exit codes: 0 all held, 1 something falls short, 2 bad input or usage.",
     )
+    parser.add_argument("--version", action="version", version=f"mergeproof {__version__}")
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
 
     p = verbs.add_parser(
@@ -210,9 +147,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_json(p)
     p.add_argument("--seed", type=_seed, default=0, help="seed for every random choice (default: 0)")
-    p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
-                   help="only neighbourhood shapes A..B of verify.core.domain.shapes() (a partial run, "
-                        "labelled as such in every report); default: all")
+    _add_shapes(p, "every report")
+    p.add_argument("--baseline", metavar="OLD.json",
+                   help="a previous reports/verification.json: exit 1 if an obligation proved there is no "
+                        "longer proved or a corpus verdict changed; every change is printed")
+    p.add_argument("--cache", metavar="DIR",
+                   help="the cache of results by content (default: ./.mergeproof-cache)")
+    p.add_argument("--no-cache", action="store_true", help="compute everything, read and write no cache")
     _add_cross_check(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.check"))
 
@@ -220,8 +161,11 @@ def build_parser() -> argparse.ArgumentParser:
         "prove", help="discharge proof obligations", description="Discharge proof obligations (SPEC §3)."
     )
     _add_controller(p, PLANNING_CONTROLLERS)
-    p.add_argument("--case", choices=CASES, metavar="ID", help="only obligations of paths through this case")
-    p.add_argument("--obligation", choices=OBLIGATIONS, metavar="ID", help="only this obligation")
+    p.add_argument("--case", choices=CASES, metavar="ID",
+                   help=f"only the shapes and paths through this case: {_ids(CASES)} (default: every case)")
+    p.add_argument("--obligation", choices=OBLIGATIONS, metavar="ID",
+                   help=f"only this obligation: {_ids(OBLIGATIONS)} (default: every obligation)")
+    _add_shapes(p, "its report")
     _add_json(p)
     _add_cross_check(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.prove"))
@@ -232,9 +176,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Find diverse counterexamples and write each as a scenario file.",
     )
     _add_controller(p, PLANNING_CONTROLLERS)
-    p.add_argument("--out", metavar="DIR", help="directory for the scenario files")
-    p.add_argument("--max", type=_positive_int, metavar="N", help="at most N counterexamples")
+    p.add_argument("--out", metavar="DIR",
+                   help=f"directory for the scenario files (default: {OUT_ROOT}/corners/CONTROLLER)")
+    p.add_argument("--max", type=_positive_int, metavar="N", default=MAX_PER_KEY,
+                   help=f"at most N counterexamples per (obligation, path, traffic model) "
+                        f"(default: {MAX_PER_KEY})")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
+    _add_shapes(p, "its output")
     _add_json(p)
     _add_workers(p, "corners")
     p.set_defaults(handler=_dispatch("mergeproof.verify.corners"))
@@ -247,8 +195,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("paths", nargs="+", metavar="FILE_OR_DIR", help="scenario file or directory")
     _add_controller(p)
     _add_json(p)
+    p.add_argument("--explain", action="store_true",
+                   help="also print every decision (time, vehicle, path or reason) and shield intervention")
+    p.add_argument("--export", metavar="DIR",
+                   help="also write each scenario as a SUMO configuration sumo-gui opens: DIR/NAME.sumocfg "
+                        "(NAME: the scenario's name), its network, vehicle types, the recorded run, the "
+                        "plans and DIR/README.txt on what it reproduces")
+    p.add_argument("--plot", metavar="OUT.png",
+                   help="also draw the time-position-speed diagram; with several scenarios one PNG each, "
+                        "OUT-NAME.png")
     _add_workers(p, "replay")
-    p.set_defaults(handler=_replay)
+    p.set_defaults(handler=_dispatch("mergeproof.verify.replay_verb"))
 
     p = verbs.add_parser(
         "fuzz",
@@ -256,8 +213,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Property-based search (Hypothesis) for unsafe states, shrunk, written as scenarios.",
     )
     _add_controller(p, PLANNING_CONTROLLERS)
-    p.add_argument("--examples", type=_positive_int, metavar="N", help="number of examples to try")
+    p.add_argument("--examples", type=_positive_int, metavar="N", default=FUZZ_EXAMPLES,
+                   help=f"examples to try in each search round (default: {FUZZ_EXAMPLES})")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
+    p.add_argument("--out", metavar="DIR",
+                   help=f"directory for the scenario files (default: {OUT_ROOT}/fuzz/CONTROLLER)")
     _add_json(p)
     _add_workers(p, "fuzz")
     p.set_defaults(handler=_dispatch("mergeproof.verify.fuzz"))
@@ -268,10 +228,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="The paper's experiment (section 4): 9 flow combinations, no control vs preemptive.",
     )
     p.add_argument("--quick", action="store_true", help="a short run for a smoke test")
-    p.add_argument("--seeds", type=_positive_int, metavar="K", help="number of random seeds per combination")
+    p.add_argument("--seeds", type=_positive_int, metavar="K",
+                   help="number of random seeds per combination (default: 3, 1 with --quick)")
     # Checked by the verb (scenarios.reproduce.truck_share): one line naming the option and its rule.
     p.add_argument("--truck-share", metavar="F", default=None,
-                   help="share of trucks (CAT) in the demand, in [0, 0.5] (default 0.2)")
+                   help="share of trucks (CAT) in the demand, in [0, 0.5] (default: 0.2)")
     _add_json(p)
     _add_workers(p, "reproduce")
     p.set_defaults(handler=_dispatch("mergeproof.scenarios.reproduce"))
@@ -285,6 +246,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:
         # argparse exits 0 for --help and 2 for usage errors; return the code instead.
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    if getattr(sys.stdout, "errors", None) == "strict" and hasattr(sys.stdout, "reconfigure"):
+        # A file name that is not valid UTF-8 reaches us as lone surrogates: print its own
+        # bytes rather than fail after the work is done and lose its results.
+        sys.stdout.reconfigure(errors="surrogateescape")
     try:
         return args.handler(args)
     except InputError as exc:

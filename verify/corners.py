@@ -30,6 +30,7 @@ from mergeproof.scenarios.scenario import dumps, validate
 from mergeproof.strategies.params import DEFAULT, Params
 from mergeproof.strategies.state import first_candidate
 
+from .cache import Cache
 from .core import recheck
 from .core.domain import Domain, Shape, for_controller, symbolic_state
 from .core.engine import candidates, defined, explore_shape, fresh_context, in_domain, state_names
@@ -158,15 +159,18 @@ def model_state(m: z3.ModelRef, names: list[str]) -> dict[str, Fraction]:
 
 def corners(controller: str, max_per: int = 3, seed: int = 0, dom: Domain | None = None, P: Params = DEFAULT,
             workers: int = 2, timeout_ms: int = 10_000, shape_list: list[Shape] | None = None,
-            progress=None, pool: Campaign | None = None) -> list[dict]:  # noqa: ANN001
+            progress=None, cache: Cache | None = None, pool: Campaign | None = None
+            ) -> list[dict]:  # noqa: ANN001
     """Per-shape jobs (each in a fresh z3 context, so a shape's findings do not depend on
     where it ran), merged in shape order: the same for any ``workers`` or ``pool``."""
     dom = dom or Domain()
     todo = for_controller(controller, shape_list or None)
     jobs = [(controller, s, dom, P, max_per, seed, timeout_ms) for s in todo]
+    # ``check`` caches each shape's search by content (verify/cache.py).
+    unit = corners_shape if cache is None else cache.wrap("corners_shape", corners_shape)
     out: list[dict] = []
     with nullcontext(pool) if pool is not None else campaign(workers) as c:
-        for i, found in enumerate(c.map(corners_shape, jobs, lambda j: f"shape {j[1].key}")):
+        for i, found in enumerate(c.map(unit, jobs, lambda j: f"shape {j[1].key}")):
             out += found
             if progress:
                 progress(i + 1, len(jobs))
@@ -266,26 +270,39 @@ def write_scenarios(rep: dict, out: Path) -> list[Path]:
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
+    from mergeproof.scenarios.files import output_dir
+
     from .campaign import from_args
-    from .cli import print_json
+    from .cli import OUT_ROOT, print_json
+    from .narrow import select as selection
 
     def bar(i: int, n: int) -> None:
         if sys.stderr.isatty():
             print(f"\r  searching shape {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
+    # Both checked before the search: a bad --out or an empty --shapes must not cost one.
+    out = output_dir(args.out or f"{OUT_ROOT}/corners/{args.controller}")
+    sel = selection(args.controller, getattr(args, "shapes", None))
     t0 = time.perf_counter()
     dom = Domain()
     with from_args(args, "corners") as pool:
-        found = corners(args.controller, args.max or 3, args.seed or 0, dom, progress=bar, pool=pool)
+        found = corners(args.controller, args.max, args.seed, dom, progress=bar, shape_list=list(sel.shapes),
+                        pool=pool)
     rep = report(args.controller, found, time.perf_counter() - t0, dom, DEFAULT)
-    out = Path(args.out or f"reports/corners/{args.controller}")
+    if sel.partial:
+        rep["domain"]["PARTIAL RUN"] = sel.describe()
     files = write_scenarios(rep, out)
+    where = f"{len(files)} counterexamples for {args.controller}, written to {out}/"
     if args.json:
         print_json(rep)
+        print(f"mergeproof corners: {where}", file=sys.stderr)
     else:
-        print(f"{len(files)} counterexamples for {args.controller}, written to {out}/")
+        if sel.partial:
+            print(f"PARTIAL RUN: {sel.describe()}")
+        print(where)
         for e in rep["obligations"]:
             name = e["counterexample"]["name"] if e.get("written", True) else f"(not written: {e['actions']})"
             print(f"  {e['id']:<16} {e['traffic']:<8} {' > '.join(e['path'])}  margin {e['margin']}  {name}")
         print(f"  braking model: {rep['braking_scenarios']}")
-    return 1 if files else 0
+    # A partial search that found nothing has not shown that there is nothing to find.
+    return 1 if files or sel.partial else 0

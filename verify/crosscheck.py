@@ -139,13 +139,15 @@ def cvc5_answer(text: str, rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> str:
     return "unsat" if result.isUnsat() else "sat" if result.isSat() else "unknown"
 
 
-def check_shape(job: tuple[str, Shape, Domain, Params, int, int, int, frozenset[str] | None]) -> ShapeCheck:
-    """Prove one shape as ``prove`` does (``only``: its obligations, as ``prove_shape``
-    takes them), recording its unsat queries; cvc5 answers each one of a ``proved``."""
-    controller, shape, dom, P, timeout_ms, rlimit, ms, only = job
+def check_shape(job: tuple[str, Shape, Domain, Params, int, int, int, frozenset[str] | None, str | None]
+                ) -> ShapeCheck:
+    """Prove one shape as ``prove_shape`` does (``only``: its obligations; ``case``: only
+    paths through it), recording its unsat queries; cvc5 answers each one of a ``proved``."""
+    controller, shape, dom, P, timeout_ms, rlimit, ms, only, case = job
     t0 = time.perf_counter()
     fresh_context()
     solver, paths = explore_shape(controller, shape, dom, P, timeout_ms)
+    paths = [pr for pr in paths if case is None or pr.error is not None or case in pr.value.path]
     rec = Recorder(solver)
     instances = []
     for f in discharge(controller, shape, dom, P, set(only) if only else None, timeout_ms,
@@ -172,7 +174,7 @@ def cross_check(controller: str, shape_list: list[Shape] | None = None, pool: Ca
 
     dom = dom or Domain()
     t0 = time.perf_counter()
-    jobs = [(controller, s, dom, P, timeout_ms, rlimit, ms, only)
+    jobs = [(controller, s, dom, P, timeout_ms, rlimit, ms, only, case)
             for s in for_controller(controller, shape_list)]
     done = list((pool or Campaign()).map(check_shape, jobs, lambda j: f"shape {j[1].key}"))
     return summarise(done, cvc5.__version__, rlimit, ms, time.perf_counter() - t0, case)
@@ -217,7 +219,12 @@ def attach(report: dict[str, Any], controller: str, shape_list: list[Shape] | No
            rlimit: int = CVC5_RLIMIT, ms: int = CVC5_MS) -> list[str]:
     """Cross-check a proof report in place (its ``cross_check`` key); the shortfalls: one
     line per disagreement, naming the obligation, its path and model and the shape."""
-    cc = report["cross_check"] = cross_check(controller, shape_list, pool, only, case, rlimit=rlimit, ms=ms)
+    report["cross_check"] = cross_check(controller, shape_list, pool, only, case, rlimit=rlimit, ms=ms)
+    return shortfalls(report["cross_check"])
+
+
+def shortfalls(cc: dict[str, Any]) -> list[str]:
+    """One line per disagreement, naming the obligation, its path and model and the shape."""
     return [f"cvc5 DISAGREES: {d['id']} ({d['traffic']}) on {' > '.join(d['path'])} [{d['detail']}], "
             f"shape {d['shape']}: z3 unsat, cvc5 sat" for d in cc["disagreements"]]
 
@@ -248,4 +255,5 @@ def cross_checked(args: Any, report: dict[str, Any], shape_list: list[Shape] | N
 
 
 __all__ = ["AGREES", "DISAGREES", "UNCHECKED", "Recorder", "ShapeCheck", "attach", "check_shape",
-           "cross_check", "cross_checked", "cvc5_answer", "describe", "smt2", "summarise"]
+           "cross_check", "cross_checked", "cvc5_answer", "describe", "shortfalls", "smt2",
+           "summarise"]
