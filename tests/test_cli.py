@@ -121,7 +121,8 @@ def _fake_replay(monkeypatch: pytest.MonkeyPatch, verdicts: dict[str, str]) -> l
 
     calls: list[list[str]] = []
 
-    def replay_files(paths: list[str], controller: str, progress: object) -> list[dict[str, object]]:
+    def replay_files(paths: list[str], controller: str, progress: object, pool: object = None
+                     ) -> list[dict[str, object]]:
         calls.append(list(paths))
         out = []
         for p in paths:
