@@ -42,7 +42,10 @@ from .core.domain import Domain, Shape, for_controller
 from .core.engine import discharge, explore_shape, fresh_context
 
 CVC5_MS = 10_000  # wall-clock guard per query
-CVC5_RLIMIT = 1_000_000  # cvc5 resource units per query (deterministic budget; measured below)
+# cvc5 resource units per query. Measured on shape 0 (78 queries): 10^5 leaves 2 unknown,
+# 10^6 answers all 78 in about 20 s; cvc5's nonlinear procedures do not meter every step,
+# so the wall-clock guard still matters (one query ran 14 s under 10^5 units).
+CVC5_RLIMIT = 1_000_000
 LOGIC = "QF_NRA"
 AGREES, DISAGREES, UNCHECKED = "agrees", "DISAGREES", "not_cross_checked"
 
