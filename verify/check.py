@@ -26,6 +26,7 @@ from .agreement import measure
 from .baseline import VERIFICATION_FORMAT
 from .core.domain import Domain
 from .corners import corners, report, write_scenarios
+from .crosscheck import cross_checked, shortfalls
 from .prove import prove
 
 CORPUS = Path("scenarios/corpus")
@@ -82,6 +83,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     if sel:
         proof["domain"]["PARTIAL RUN"] = (f"only shapes {sel[0]}-{sel[1]} of {len(shapes())}: "
                                          + "; ".join(keys))
+    cross_checked(args, proof, todo)  # the proof's cross_check key, read by _finish
 
     _say("[2/4] corner cases of paper")
 
@@ -137,6 +139,9 @@ def _finish(proof: dict, found: dict, replays: dict, timings: dict, agree: dict,
             f"float and exact plan() disagree on {agree['disagree']} of {agree['in_domain']} states "
             f"({agree['unsafe']} in the unsafe direction)")
         result["verdict"]["ok"] = False
+    disagree = shortfalls(proof["cross_check"]) if "cross_check" in proof else []
+    result["verdict"]["shortfalls"] += disagree
+    result["verdict"]["ok"] = result["verdict"]["ok"] and not disagree
     if sel:
         result["verdict"]["shortfalls"].insert(0, f"partial run: {done} of {total} shapes proved")
         result["verdict"]["ok"] = False

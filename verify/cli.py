@@ -92,6 +92,23 @@ def _add_controller(p: argparse.ArgumentParser, choices: tuple[str, ...] = CONTR
     )
 
 
+def _add_workers(p: argparse.ArgumentParser, verb: str) -> None:
+    from mergeproof.scenarios.campaign import DEFAULT_WORKERS
+
+    p.add_argument("--workers", type=_positive_int, metavar="N", default=None,
+                   help="worker processes, each with its own libsumo / z3 "
+                        f"(default: {DEFAULT_WORKERS[verb]}); results are the same bytes for any N")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the work units on the Dask cluster of this scheduler (e.g. tcp://host:8786) "
+                        "instead of local processes")
+
+
+def _add_cross_check(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cross-check", action="store_true",
+                   help="re-check every proved query with cvc5 from z3's SMT-LIB (key `cross_check` of the "
+                        "report); a disagreement is a shortfall (exit 1)")
+
+
 def _add_shapes(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--shapes", type=_shapes, default=None, metavar="A-B",
                    help=f"only neighbourhood shapes A..B (0-based, inclusive) of verify.core.domain.shapes() "
@@ -137,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache", metavar="DIR",
                    help="the cache of results by content (default: ./.mergeproof-cache)")
     p.add_argument("--no-cache", action="store_true", help="compute everything, read and write no cache")
+    _add_cross_check(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.check"))
 
     p = verbs.add_parser(
@@ -149,6 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"only this obligation: {_ids(OBLIGATIONS)} (default: every obligation)")
     _add_shapes(p, "its report")
     _add_json(p)
+    _add_cross_check(p)
     p.set_defaults(handler=_dispatch("mergeproof.verify.prove"))
 
     p = verbs.add_parser(
@@ -165,6 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0, help="seed (default: 0)")
     _add_shapes(p, "its output")
     _add_json(p)
+    _add_workers(p, "corners")
     p.set_defaults(handler=_dispatch("mergeproof.verify.corners"))
 
     p = verbs.add_parser(
@@ -184,6 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="OUT.png",
                    help="also draw the time-position-speed diagram; with several scenarios one PNG each, "
                         "OUT-NAME.png")
+    _add_workers(p, "replay")
     p.set_defaults(handler=_dispatch("mergeproof.verify.replay_verb"))
 
     p = verbs.add_parser(
@@ -198,6 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR",
                    help=f"directory for the scenario files (default: {OUT_ROOT}/fuzz/CONTROLLER)")
     _add_json(p)
+    _add_workers(p, "fuzz")
     p.set_defaults(handler=_dispatch("mergeproof.verify.fuzz"))
 
     p = verbs.add_parser(
@@ -212,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--truck-share", metavar="F", default=None,
                    help="share of trucks (CAT) in the demand, in [0, 0.5] (default: 0.2)")
     _add_json(p)
+    _add_workers(p, "reproduce")
     p.set_defaults(handler=_dispatch("mergeproof.scenarios.reproduce"))
     return parser
 

@@ -356,6 +356,9 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
                          f"has an instance of it{f' through {args.case}' if args.case else ''}")
     if sel.partial:
         report["domain"]["PARTIAL RUN"] = sel.describe()
+    from .crosscheck import cross_checked
+
+    disagree = cross_checked(args, report, list(sel.shapes))
     if args.json:
         print_json(report)
     else:
@@ -363,7 +366,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     lemmas_ok = all(e["status"] == "proved" for e in report.get("lemmas", []))
     # A partial run falls short however it went, as in ``mergeproof check``: it proves less.
     held = report["summary"]["proved"] == len(report["obligations"]) and lemmas_ok and not sel.partial
-    return 0 if held else 1
+    return 0 if held and not disagree else 1
 
 
 def print_text(report: dict) -> None:

@@ -76,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
     from mergeproof.scenarios.replay import replay_files
     from mergeproof.scenarios.scenario import load
 
+    from .campaign import from_args
+
     # The --json shape follows the argument list alone, however a path is spelt: exactly
     # one argument that is a file gives one object; a directory or several arguments, a list.
     single = len(args.paths) == 1 and os.path.isfile(args.paths[0])
@@ -84,9 +86,10 @@ def run(args: argparse.Namespace) -> int:
     scenarios = [load(f) for f in files]
     views = _views(args, scenarios)
     many = len(files) > PROGRESS_THRESHOLD
-    results: list[dict[str, Any]] = replay_files(
-        files, args.controller, _Progress(sys.stderr) if many else None
-    )
+    with from_args(args, "replay") as pool:
+        results: list[dict[str, Any]] = replay_files(
+            files, args.controller, _Progress(sys.stderr) if many else None, pool
+        )
     if len(results) != len(files):
         raise RuntimeError(f"replay_files returned {len(results)} results for {len(files)} files")
 
