@@ -80,14 +80,16 @@ def test_a_bad_file_with_workers_is_one_line_exit_2(tmp_path: Path,
 
 @pytest.mark.sumo
 def test_an_interrupt_ends_a_run_with_workers_at_once() -> None:
-    files = [str(p) for p in sorted(CORPUS.rglob("*.json"))] * 3
+    files = [str(p) for p in sorted(CORPUS.rglob("*.json"))] * 30  # minutes of work
     proc = subprocess.Popen([sys.executable, "-m", "mergeproof", "replay", *files, "--workers", "2"],
                             cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6)  # the workers are started and replaying
+    assert proc.stderr is not None
+    first = proc.stderr.readline()  # the first progress line: the workers are replaying
+    assert first.startswith("replay "), first
     proc.send_signal(signal.SIGINT)
     t0 = time.perf_counter()
     _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 130 and "interrupted" in err
+    assert proc.returncode == 130 and "interrupted" in err, err
     assert time.perf_counter() - t0 < 30
 
 
