@@ -37,12 +37,15 @@ from mergeproof.scenarios.replay_sumo import (
 from mergeproof.scenarios.replay_tracks import EPS_T, Track, complete_lane_change, tracks
 from mergeproof.scenarios.scenario import Scenario
 from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.controllers import CONTROLLERS as BUILTIN_CONTROLLERS
+from mergeproof.strategies.controllers import resolve
 from mergeproof.strategies.domain import in_domain
 from mergeproof.strategies.params import Params
 from mergeproof.strategies.plan import LANES, Plan
 from mergeproof.strategies.state import MergeState, Vehicle
 
-CONTROLLERS = ("paper", "reference", "none")
+CONTROLLERS = (*BUILTIN_CONTROLLERS, "none")  # and any ``package.module:attr`` (``controllers.resolve``)
+NONE = CONTROLLERS[-1]  # SUMO's own IDM + LC2013: no decisions at all
 REPLAN_PERIOD = 1.0  # s between re-plans while the controller answers "fallback"
 
 #: A test's window on the run: called with (t, results) after every step's measurement.
@@ -76,9 +79,10 @@ def decide(state: MergeState, controller: str, P: Params) -> Plan:
 
 
 def check_controller(controller: str) -> None:
-    """``ValueError`` unless ``controller`` is one a replay can run."""
-    if controller not in CONTROLLERS:
-        raise ValueError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
+    """``ValueError`` (``interface.ControllerError``) unless ``controller`` is one a replay
+    can run: ``none``, a built-in id or ``package.module:attr``."""
+    if controller != NONE:
+        resolve(controller)
 
 
 def run_scenario(
@@ -122,9 +126,9 @@ class _Run:
         )
         self.scripts = Scripts(scn, geo, self.m.lane_map, self.dt, self.v_max)
         # Ref-12: reference runs under the proved shield (paper follows its plans blind,
-        # as printed; so does a test's override unless ``guard``).
+        # as printed; so does a test's override unless ``guard``): a controller's ``shield``.
         self.shield: Shield | None = None
-        if controller == "reference" and (plan_override is None or guard):
+        if controller != NONE and resolve(controller).shield and (plan_override is None or guard):
             self.shield = Shield(P, self.vtypes, lengths, self.dt)
         self.k_end = round(scn.horizon / self.dt)
         self.res: Results = {}
@@ -248,7 +252,7 @@ class _Run:
             veh_api.subscribe(vid, SUBSCRIBED)
         self.res = veh_api.getAllSubscriptionResults()
         check_insertion(scn, geo, self.res)
-        if self.controller != "none":
+        if self.controller != NONE:
             self.adopt(self.decide_now(0), 0)
 
         m.measure(0, 0.0, self.res, self.tracks)

@@ -15,6 +15,7 @@ from mergeproof.scenarios.atomic import write_atomic
 from mergeproof.scenarios.errors import InputError
 from mergeproof.scenarios.scenario_actions import Action, parse_actions
 from mergeproof.scenarios.scenario_check import Checker, NonFinite, fmt, no_duplicate_keys, type_name
+from mergeproof.strategies.interface import IMPORT_PATH
 from mergeproof.strategies.params import DEFAULT, OVERRIDABLE, TYPES, Params
 
 FORMAT = "mergeproof.scenario/1"
@@ -224,7 +225,10 @@ def _target(chk: Checker, obj: dict[str, Any], vehicles: tuple[ScenarioVehicle, 
 def _expect(chk: Checker, raw: object) -> dict[str, str]:
     if not isinstance(raw, dict):
         raise chk.fail("expect", f"must be an object, not {type_name(raw)}")
-    chk.keys(raw, CONTROLLERS, "expect.")
+    # A user's controller is keyed by its import path (``package.module:attr``), resolved
+    # only when replayed: a corpus file stays readable where that module is not importable.
+    chk.keys(raw, CONTROLLERS + tuple(k for k in raw if isinstance(k, str) and IMPORT_PATH.fullmatch(k)),
+             "expect.")
     return {key: chk.choice(value, VERDICTS, f"expect.{key}") for key, value in raw.items()}
 
 

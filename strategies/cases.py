@@ -30,21 +30,20 @@ CASE_IDS = ("lc.direct", "lc.rear_yields", "lc.front_speeds", "gap.ok", "gap.no_
 
 
 class Infeasible(Exception):
-    """``reference`` found this case path infeasible for this p (a checked condition failed)."""
+    """No feasible plan on this path for this p: a checked condition of ``reference`` failed
+    (any controller of ``strategies.interface`` may raise it: its ``decide`` gave up)."""
 
 
 @dataclass
 class Ctx:
-    """One evaluation of the case logic: arithmetic, parameters, controller, path so far."""
+    """One evaluation of the case logic: arithmetic, parameters, the name its plans carry,
+    whether it is ``reference``'s sound version (``sound``) or the printed one, path so far."""
 
     ar: Arith
     P: Params
-    controller: str  # "paper" | "reference"
+    controller: str
+    sound: bool
     path: list[str] = field(default_factory=list)
-
-    @property
-    def sound(self) -> bool:
-        return self.controller == "reference"
 
     def c(self, v: int | Fraction) -> Num:
         return self.ar.num(v)

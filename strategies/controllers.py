@@ -1,17 +1,22 @@
-"""The controllers ``paper`` and ``reference`` over the one case logic of ``cases``.
+"""The controllers ``paper`` and ``reference`` over the one case logic of ``cases``, and
+the decision of any controller of the interface (``strategies.interface``).
 
 ``decide`` is the decision for one cooperative vehicle p — the function the proofs
-explore; ``plan`` runs it over the §3.2.1 candidates of a whole traffic state.
+explore; ``plan`` runs it over the §3.2.1 candidates of a whole traffic state.  Every
+function takes the controller as its spec string (``resolve``: a built-in id or
+``package.module:attr``) or as a ``Controller``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from fractions import Fraction
 
 from .accept import accept, wait_at
 from .arith import FLOAT, Arith, Undefined
 from .cases import Ctx, Infeasible, plan_for
+from .interface import Controller, ControllerError, from_import_path
 from .kinematics import Trajectory
 from .params import DEFAULT, Params
 from .plan import Plan, VehiclePlan
@@ -21,26 +26,71 @@ from .state import MergeState, Neighbourhood, Vehicle, candidates, gaps, neighbo
 CONTROLLERS = ("paper", "reference")
 #: A caller's extra test on a plan that passed every check (``plan``'s ``admit``).
 Admit = Callable[[Plan, MergeState], bool]
-__all__ = ["CONTROLLERS", "Admit", "PLAN_CHECK", "decide", "decide_or_fallback", "fallback", "plan"]
+__all__ = ["CONTROLLERS", "PAPER", "REFERENCE", "Admit", "Controller", "ControllerError", "PLAN_CHECK",
+           "as_controller", "decide", "decide_or_fallback", "fallback", "plan", "resolve"]
 
 
-def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan | None:
-    """The plan for cooperative vehicle p, or None when ``reference`` finds no feasible
-    case path with this p.  ``paper`` always commits (an undefined formula gives a plan
-    with ``feasible`` False and no vehicles).  A neighbourhood without p is a gap of the
-    outer lane (``state.gap``): ``gap.accept``, reference's only."""
-    x = Ctx(ar, P, controller)
+def case_logic(ar: Arith, P: Params, nb: Neighbourhood, name: str, sound: bool) -> Plan | None:
+    """The case logic of ``cases`` / ``accept`` for one neighbourhood, then (``sound``:
+    reference) its plan check: None when a check of ``reference`` fails; ``paper`` always
+    commits (an undefined formula gives a plan with ``feasible`` False and no vehicles)."""
+    x = Ctx(ar, P, name, sound)
     try:
-        if nb.p is None and not x.sound:
-            raise ValueError("gap.accept is reference's only (SPEC §2)")
         plan = accept(x, nb) if nb.p is None else plan_for(x, nb)
-        for name, cond in conditions(ar, P, plan):  # one guard each: proofs slice by name
-            x.require(cond, PLAN_CHECK + name)
+        for check, cond in conditions(ar, P, plan):  # one guard each: proofs slice by name
+            x.require(cond, PLAN_CHECK + check)
         return plan
     except Infeasible:
         return None
     except Undefined as e:
-        return Plan(controller, tuple(x.path), False, note=str(e), coop=nb.p.id)
+        return Plan(name, tuple(x.path), False, note=str(e), coop=nb.p.id)
+
+
+def _paper(ar: Arith, P: Params, nb: Neighbourhood) -> Plan | None:
+    return case_logic(ar, P, nb, "paper", False)
+
+
+def _reference(ar: Arith, P: Params, nb: Neighbourhood) -> Plan | None:
+    return case_logic(ar, P, nb, "reference", True)
+
+
+#: The printed equations: the §3.2.1 vehicle cooperates whatever follows, no checks.
+PAPER = Controller("paper", _paper)
+#: The equations made sound (``strategies/DEVIATIONS.md``), gap.accept, the whole-state
+#: checks, proved exits to ``fallback``, the runtime shield.
+REFERENCE = Controller("reference", _reference, gaps=True, checked=True, exits=True, shield=True)
+BUILTIN = {c.name: c for c in (PAPER, REFERENCE)}
+
+
+def resolve(spec: str) -> Controller:
+    """The controller a spec names: a built-in id (``CONTROLLERS``) or
+    ``package.module:attr`` (``interface.from_import_path``; ``ControllerError`` if not)."""
+    found = BUILTIN.get(spec)
+    return found if found is not None else from_import_path(spec)
+
+
+def as_controller(controller: str | Controller) -> Controller:
+    return controller if isinstance(controller, Controller) else resolve(controller)
+
+
+def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str | Controller) -> Plan | None:
+    """The plan for cooperative vehicle p (a neighbourhood without p: a gap of the outer
+    lane, ``state.gap``), or None when the controller finds no feasible plan with it
+    (``Infeasible`` raised means the same; ``Undefined``: a plan with ``feasible`` False)."""
+    ctl = as_controller(controller)
+    if nb.p is None and not ctl.gaps:
+        raise ValueError(f"{ctl.name} does not decide gaps (gap.accept is reference's, SPEC §2)")
+    if nb.p is not None and not ctl.cooperates:
+        raise ValueError(f"{ctl.name} does not cooperate with a vehicle p")
+    try:
+        result = ctl.decide(ar, P, nb)
+    except Infeasible:
+        return None
+    except Undefined as e:
+        return Plan(ctl.name, (), False, note=str(e), coop=None if nb.p is None else nb.p.id)
+    if result is not None and result.controller != ctl.name:
+        result = replace(result, controller=ctl.name)
+    return result
 
 
 def fallback(ar: Arith, P: Params, R: Vehicle, controller: str = "reference") -> Plan:
@@ -82,46 +132,56 @@ def fallback(ar: Arith, P: Params, R: Vehicle, controller: str = "reference") ->
                 order={"ramp": (R.id,)})
 
 
-def decide_or_fallback(ar: Arith, P: Params, nb: Neighbourhood, controller: str) -> Plan:
+def decide_or_fallback(ar: Arith, P: Params, nb: Neighbourhood, controller: str | Controller) -> Plan:
     """What the controller does when p is the only candidate (the unit the proofs cover)."""
-    plan = decide(ar, P, nb, controller)
-    return plan if plan is not None else fallback(ar, P, nb.R, controller)
+    ctl = as_controller(controller)
+    plan = decide(ar, P, nb, ctl)
+    return plan if plan is not None else fallback_of(ar, P, nb.R, ctl)
 
 
-def plan(state: MergeState, controller: str, P: Params = DEFAULT, ar: Arith = FLOAT,
+def fallback_of(ar: Arith, P: Params, R: Vehicle, controller: str | Controller) -> Plan:
+    """The controller's own ``fallback`` (default: ``fallback``), named after it."""
+    ctl = as_controller(controller)
+    if ctl.fallback is None:
+        return fallback(ar, P, R, ctl.name)
+    result = ctl.fallback(ar, P, R)
+    return result if result.controller == ctl.name else replace(result, controller=ctl.name)
+
+
+def plan(state: MergeState, controller: str | Controller, P: Params = DEFAULT, ar: Arith = FLOAT,
          admit: Admit | None = None, budget: int | None = None) -> Plan:
     """The decision for ramp vehicle ``state.R`` over the whole state.
 
-    ``paper`` cooperates with the §3.2.1 vehicle, whatever follows; ``reference`` tries
-    the candidates in the same order and takes the first plan that is feasible for its
-    neighbourhood (``decide``, what the shape proofs explore) and keeps the check spacing
-    to every other vehicle of the state (``safety.traffic_conditions``, the pair lemma's
-    premise, along their own plans for vehicles on other decisions); if none does, the
-    gaps of the outer lane front to back (``gap.accept``, the same two checks), else
+    Unchecked (``paper``), the controller cooperates with the §3.2.1 vehicle, whatever
+    follows; ``checked`` (``reference``), it tries the candidates in the same order and
+    takes the first plan that is feasible for its neighbourhood (``decide``, what the
+    shape proofs explore) and keeps the check spacing to every other vehicle of the
+    state (``safety.traffic_conditions``, the pair lemma's premise, along their own
+    plans for vehicles on other decisions); if none does, with ``gaps`` the gaps of the
+    outer lane front to back (``gap.accept`` for reference, the same two checks), else
     ``fallback``.  No vehicle of ``state.untouchable`` is ever p.
 
     A caller may only narrow the choice, never widen it: ``admit`` refuses plans that
     pass every check (the experiment's shield gates), ``budget`` tries at most that many
     candidates.  Whatever is taken is still one of the proved decisions (a checked plan
     of some candidate or gap, or ``fallback``)."""
-    if controller not in CONTROLLERS:
-        raise ValueError(f"unknown controller {controller!r}")
-    cands = [p for p in candidates(ar, P, state) if p.id not in state.untouchable]
-    if not cands and controller == "paper":
-        return Plan(controller, (), False, note="no mainline vehicle to cooperate with")
-    if controller == "paper":
+    ctl = as_controller(controller)
+    cands = [p for p in candidates(ar, P, state) if p.id not in state.untouchable] if ctl.cooperates else []
+    if not cands and not ctl.gaps:
+        return Plan(ctl.name, (), False, note="no mainline vehicle to cooperate with")
+    if not ctl.checked:
         cands = cands[:1]
     elif budget is not None:
         cands = cands[:budget]
     tries = [neighbourhood(state, p) for p in cands]
-    for nb in tries + (gaps(state) if controller == "reference" else []):
-        result = decide(ar, P, nb, controller)
+    for nb in tries + (gaps(state) if ctl.gaps else []):
+        result = decide(ar, P, nb, ctl)
         if result is None:
             continue
-        if controller == "reference":
+        if ctl.checked:
             if not all(c for _, c in traffic_conditions(ar, P, result, state)):
                 continue
             if admit is not None and not admit(result, state):
                 continue
         return result
-    return fallback(ar, P, state.R, controller)
+    return fallback_of(ar, P, state.R, ctl)

@@ -146,7 +146,7 @@ def plans(st: MergeState):
     nb = neighbourhood(st, next(v for v in st.outer if v.id == "p"))
     out = {}
     for c in ("paper", "reference"):
-        x = Ctx(EX, P, c)
+        x = Ctx(EX, P, c, c == "reference")
         out[c] = plan_for(x, nb)
         assert out[c].path == ("lc.direct", "gap.lead_accel")
     return out

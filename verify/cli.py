@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TextIO
@@ -153,9 +154,35 @@ def _replay(args: argparse.Namespace) -> int:
     return 1 if short else 0
 
 
+def _controller_type(choices: tuple[str, ...]) -> Callable[[str], str]:
+    """``--controller``: an id of ``choices`` or ``package.module:attr`` naming a
+    ``strategies.interface.Controller``, resolved now (a bad one: usage error, exit 2).
+    As ``python -m`` does, the current directory is searched first for the module, so
+    ``--controller examples.gap_merger:CONTROLLER`` works from a checkout's root."""
+    from mergeproof.strategies.controllers import ControllerError, resolve
+    from mergeproof.strategies.interface import IMPORT_PATH
+
+    def parse(text: str) -> str:
+        if text in choices:
+            return text
+        if not IMPORT_PATH.fullmatch(text):
+            raise argparse.ArgumentTypeError(f"must be one of {', '.join(choices)} or package.module:attr, "
+                                             f"not {text!r}")
+        if "" not in sys.path and os.getcwd() not in sys.path:
+            sys.path.insert(0, os.getcwd())
+        try:
+            resolve(text)
+        except ControllerError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return text
+
+    return parse
+
+
 def _add_controller(p: argparse.ArgumentParser, choices: tuple[str, ...] = CONTROLLERS) -> None:
     p.add_argument(
-        "--controller", choices=choices, default="reference", help="controller id (default: reference)"
+        "--controller", type=_controller_type(choices), default="reference", metavar="C",
+        help=f"controller: {', '.join(choices)} or package.module:attr (default: reference)",
     )
 
 

@@ -70,7 +70,8 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
     width = _ranges(shape, dom)
     sel = SymArith([], tag="sel.")
     others = [v for v in (nb.pm1, nb.pp1) if v is not None]
-    select = sel.axioms + [first_candidate(sel, P, nb.R, nb.p, others)]
+    # A gap has no §3.2.1 vehicle to ask for: whether plan() takes it is re-checked exactly.
+    select = None if nb.p is None else sel.axioms + [first_candidate(sel, P, nb.R, nb.p, others)]
     found: list[dict] = []
     per: dict[tuple[str, tuple[str, ...], str], int] = {}  # (obligation, path, traffic)
     blocked: dict[tuple[str, tuple[str, ...], str], list[z3.BoolRef]] = {}  # shared by the key's paths
@@ -111,7 +112,7 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
             blocks = blocked.setdefault(key, [])
             # First states that §3.2.1 hands to p (a replay then takes this path), then,
             # only if there are none, any state of the domain.
-            for viol, pick in [(v, s) for s in (select, []) for v in alts]:
+            for viol, pick in [(v, s) for s in (select, []) if s is not None for v in alts]:
                 if not pick and per.get(key, 0) > 0:
                     break
                 misses = 0
@@ -129,7 +130,8 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
                             continue
                         v = recheck.violation(controller, shape, values, dom, P, plan.path, obligation,
                                               detail, traffic)
-                        if v.confirmed and (not pick or recheck.selected(shape, values, P)):
+                        if v.confirmed and (not pick or recheck.selected(shape, values, P, controller,
+                                                                         plan.path)):
                             hit = (values, v)
                             break
                     state = hit[0] if hit else model_state(m, names)
@@ -139,7 +141,7 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
                         misses += 1
                         continue
                     per[key] = per.get(key, 0) + 1
-                    chosen = bool(pick) or recheck.selected(shape, hit[0], P)
+                    chosen = bool(pick) or recheck.selected(shape, hit[0], P, controller, plan.path)
                     found.append({"obligation": obligation, "path": plan.path, "detail": detail,
                                   "traffic": traffic, "shape": shape, "values": hit[0],
                                   "margin": hit[1].margin, "note": hit[1].note, "selected": chosen,
@@ -201,7 +203,8 @@ def script(controller: str, kept: list[dict], dom: Domain, P: Params) -> list[di
 def name_of(controller: str, f: dict) -> str:
     """File name (and scenario name) of a finding; braking-model ones say so."""
     model = "-braking" if f["traffic"] == "braking" else ""
-    return f"{controller}-{f['obligation']}{model}-{'-'.join(f['path'])}-{f['index']:02d}".replace(".", "_")
+    name = f"{controller}-{f['obligation']}{model}-{'-'.join(f['path'])}-{f['index']:02d}"
+    return name.replace(".", "_").replace(":", "-")
 
 
 def describe(f: dict) -> str:

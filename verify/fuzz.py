@@ -105,7 +105,7 @@ def violations(controller: str, shape: Shape, values: dict[str, Fraction], dom: 
             if t is not None:
                 out.append(Violation(chk.obligation, plan.path, chk.detail, chk.traffic, t.mid(),
                                      chk.traffic == "braking" and leader_free(ar, phys, nb, chk, t)
-                                     and recheck.selected(shape, values, P)))
+                                     and recheck.selected(shape, values, P, controller, plan.path)))
     except Undecided:
         return out
     return out
@@ -191,7 +191,8 @@ def finding(controller: str, shape: Shape, values: dict[str, Fraction], v: Viola
     ``actions`` (``counterexample.braking_scenario``), or None and why not."""
     verdict = confirm(controller, shape, values, dom, P, v)
     model = "-braking" if v.traffic == "braking" else ""
-    name = f"fuzz-{controller}-{v.obligation}{model}-{'-'.join(v.path) or 'none'}".replace(".", "_")
+    name = f"fuzz-{controller}-{v.obligation}{model}-{'-'.join(v.path) or 'none'}"
+    name = name.replace(".", "_").replace(":", "-")
     margin = f"{verdict.margin:.4f} m" if verdict.margin is not None else "n/a"
     desc = (f"Hypothesis, shrunk: {v.obligation} ({v.traffic} traffic model) fails on {list(v.path)} "
             f"({v.detail}); violation margin {margin}; {verdict.note}; shape {shape.key}")

@@ -11,7 +11,7 @@ from fractions import Fraction
 
 import z3
 from mergeproof.strategies.cases import CASE_IDS
-from mergeproof.strategies.controllers import decide_or_fallback
+from mergeproof.strategies.controllers import Controller, as_controller, decide_or_fallback
 from mergeproof.strategies.params import DEFAULT, Params
 
 from .core import pair, recheck
@@ -170,11 +170,13 @@ def _witness(controller: str, shape: Shape, dom: Domain, P: Params, res: ShapeRe
     return False
 
 
-def prove(controller: str = "reference", dom: Domain | None = None, P: Params = DEFAULT,
+def prove(controller: str | Controller = "reference", dom: Domain | None = None, P: Params = DEFAULT,
           case: str | None = None, obligation: str | None = None, workers: int = 2,
           timeout_ms: int = 10_000, progress: Callable[[int, int], None] | None = None,
           shape_list: list[Shape] | None = None) -> tuple[dict, list[ShapeResult]]:
     dom = dom or Domain()
+    ctl = as_controller(controller)
+    controller = ctl.name  # jobs carry the spec string: a worker resolves it again
     # merge.proved rests on every obligation of the merging paths: they are all checked.
     only = frozenset([obligation]) if obligation and obligation != "merge.proved" else None
     todo = for_controller(controller, shape_list)
@@ -197,8 +199,9 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
     if only is None or "vacuity" in only:
         _all_witnesses(controller, dom, P, results, timeout_ms)
     report = assemble(controller, dom, P, results, case, obligation, time.perf_counter() - t0)
-    if controller == "reference" and obligation is None:
-        # What carries the shape proofs to whole states (README, "Whole states").
+    if ctl.checked and obligation is None:
+        # What carries the shape proofs to whole states (README, "Whole states"): the
+        # premise of ``plan``'s whole-state checks, which only a checked controller applies.
         report["lemmas"] = pair.prove_all(P)
     if obligation in (None, "merge.proved") and not case and shape_list is None:
         entry = merge_proved(report)
@@ -207,7 +210,7 @@ def prove(controller: str = "reference", dom: Domain | None = None, P: Params = 
             report["summary"] = {k: 0 for k in RANK} | {"seconds": report["summary"]["seconds"]}
         report["obligations"].append(entry)
         report["summary"][entry["status"]] += 1
-    if controller == "reference" and obligation in (None, "shield") and not case:
+    if ctl.shield and obligation in (None, "shield") and not case:
         # The braking model's runtime shield: one entry per (part, type pair), no path.
         sh = [{**e, "path": [], "instances": 1, "counterexample": None}
               for e in prove_shield(P) + prove_reach(P)]
@@ -286,7 +289,7 @@ def assemble(controller: str, dom: Domain, P: Params, results: list[ShapeResult]
             f: Finding = best[1]
             tag = "-braking" if model == "braking" else ""
             e["counterexample"] = scenario(
-                f"{controller}-{ob}{tag}-{'-'.join(path)}".replace(".", "_"),
+                f"{controller}-{ob}{tag}-{'-'.join(path)}".replace(".", "_").replace(":", "-"),
                 f"{ob} ({model} traffic) fails on path {list(path)} ({f.detail}); margin "
                 f"{'n/a' if f.margin is None else f'{f.margin:.4f} m'}; {f.note}; shape {f.shape.key}",
                 f.shape, f.values)  # type: ignore[arg-type]
@@ -313,7 +316,7 @@ def assemble(controller: str, dom: Domain, P: Params, results: list[ShapeResult]
             entries.append({"id": "vacuity", "path": [c], "status": "proved" if w else "unknown",
                             "seconds": 0.0, "instances": 1,
                             "counterexample": scenario(
-                                f"witness-{controller}-{c}".replace(".", "_"),
+                                f"witness-{controller}-{c}".replace(".", "_").replace(":", "-"),
                                 f"a state inside the domain that takes {c}", w[0], w[1]) if w else None})
     summary = {k: sum(1 for e in entries if e["status"] == k) for k in RANK}
     summary["seconds"] = round(seconds, 3)

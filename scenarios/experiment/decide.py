@@ -62,7 +62,7 @@ def why_not(ctl: Preemptive, nb: Neighbourhood) -> str:
     """Diagnosis for the report only (the decision was the coordinator's): the case path
     and the first check the plan for p fails, named by ``strategies`` itself (vehicle ids
     replaced by their roles)."""
-    x = Ctx(FLOAT, ctl.P, "reference")
+    x = Ctx(FLOAT, ctl.P, "reference", True)
     try:
         bad = failing(FLOAT, ctl.P, plan_for(x, nb))
     except Infeasible as e:

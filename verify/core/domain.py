@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import z3
 from mergeproof.strategies.arith import Num
+from mergeproof.strategies.controllers import Controller, as_controller
 from mergeproof.strategies.domain import Domain, conditions
 from mergeproof.strategies.params import DEFAULT, Params
 from mergeproof.strategies.state import Neighbourhood, Vehicle
@@ -73,10 +74,13 @@ def shapes() -> list[Shape]:
     return out
 
 
-def for_controller(controller: str, todo: list[Shape] | None = None) -> list[Shape]:
-    """The shapes (of ``todo``, default all) a controller's decision can meet: ``paper``
-    has no ``gap.accept``."""
-    return [s for s in (shapes() if todo is None else todo) if controller == "reference" or s.p is not None]
+def for_controller(controller: str | Controller, todo: list[Shape] | None = None) -> list[Shape]:
+    """The shapes (of ``todo``, default all) a controller's decision can meet: those with
+    a cooperative vehicle p if it ``cooperates``, the gaps if it takes ``gaps`` (``paper``
+    has no ``gap.accept``)."""
+    ctl = as_controller(controller)
+    todo = shapes() if todo is None else todo
+    return [s for s in todo if (ctl.cooperates if s.p is not None else ctl.gaps)]
 
 
 def neighbourhood(shape: Shape, x: Callable[[str], Num], v: Callable[[str], Num]) -> Neighbourhood:

@@ -15,7 +15,13 @@ import time
 from collections.abc import Iterator
 
 import z3
-from mergeproof.strategies.controllers import PLAN_CHECK, decide_or_fallback, fallback
+from mergeproof.strategies.controllers import (
+    PLAN_CHECK,
+    Controller,
+    as_controller,
+    decide_or_fallback,
+    fallback_of,
+)
 from mergeproof.strategies.params import DEFAULT, Params
 from mergeproof.strategies.plan import Plan, VehiclePlan
 
@@ -103,28 +109,30 @@ def fresh_context() -> None:
     z3.z3._main_ctx = None  # z3.main_ctx() makes a new one on first use
 
 
-def explore_shape(controller: str, shape: Shape, dom: Domain, P: Params, timeout_ms: int = 10_000
+def explore_shape(controller: str | Controller, shape: Shape, dom: Domain, P: Params, timeout_ms: int = 10_000
                   ) -> tuple[Solver, list[PathResult]]:
     """Every path of the controller's decision for one neighbourhood shape.
 
-    The failing side of each of ``reference``'s checks ends in ``fallback`` (its
-    ``exits``); the fallback plan is explored once more, unconditionally — over the
-    whole domain, a weaker hypothesis than any particular way of getting there — and
-    stands for all of them (``extra["exits"]``: how many checks lead to it).
+    For a controller with ``exits`` (``reference``), the failing side of each of its
+    checks ends in ``fallback``; the fallback plan is explored once more,
+    unconditionally — over the whole domain, a weaker hypothesis than any particular
+    way of getting there — and stands for all of them (``extra["exits"]``: how many
+    checks lead to it).  Any other controller has both sides of every decide explored.
     """
+    ctl = as_controller(controller)
     nb, dom_cs = symbolic_state(shape, dom, P)
     solver = Solver(dom_cs, timeout_ms)
-    paths = explore(lambda ar: decide_or_fallback(ar, P, nb, controller), oracle=solver.oracle)
+    paths = explore(lambda ar: decide_or_fallback(ar, P, nb, ctl), oracle=solver.oracle, exits=ctl.exits)
     exits = [e for pr in paths for e in pr.exits]
     if exits:
-        fb = explore(lambda ar: fallback(ar, P, nb.R, controller), oracle=solver.oracle, tag="fb.")
+        fb = explore(lambda ar: fallback_of(ar, P, nb.R, ctl), oracle=solver.oracle, tag="fb.")
         for pr in fb:
             pr.extra["exits"] = exits
         paths += fb
     return solver, paths
 
 
-def discharge(controller: str, shape: Shape, dom: Domain | None = None, P: Params = DEFAULT,
+def discharge(controller: str | Controller, shape: Shape, dom: Domain | None = None, P: Params = DEFAULT,
               only: set[str] | None = None, timeout_ms: int = 10_000,
               explored: tuple[Solver, list[PathResult]] | None = None) -> Iterator[Finding]:
     """Every obligation instance of every path of ``shape``; ``coverage``/``vacuity``

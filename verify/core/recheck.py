@@ -12,14 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
-from mergeproof.strategies.accept import accept
 from mergeproof.strategies.arith import ExactArith, Num, Undecided, Undefined
-from mergeproof.strategies.cases import Ctx, Infeasible, plan_for
-from mergeproof.strategies.controllers import decide_or_fallback, plan
+from mergeproof.strategies.controllers import Controller, decide, decide_or_fallback, plan
 from mergeproof.strategies.kinematics import min_gap, windows
 from mergeproof.strategies.params import Params
 from mergeproof.strategies.plan import Plan, VehiclePlan
-from mergeproof.strategies.safety import conditions
 from mergeproof.strategies.shield import room_coeffs, room_distance
 from mergeproof.strategies.state import MergeState, Neighbourhood, candidates
 
@@ -39,21 +36,17 @@ def neighbourhood(shape: Shape, values: dict[str, Fraction], ar: ExactArith) -> 
     return domain_neighbourhood(shape, lambda n: ar.num(values[f"{n}.x"]), lambda n: ar.num(values[f"{n}.v"]))
 
 
-def violation(controller: str, shape: Shape, values: dict[str, Fraction], dom: Domain, P: Params,
+def violation(controller: str | Controller, shape: Shape, values: dict[str, Fraction], dom: Domain, P: Params,
               path: tuple[str, ...], obligation: str, detail: str, traffic: str = "constant") -> Verdict:
     ar = ExactArith()
     try:
         nb = neighbourhood(shape, values, ar)
         if obligation == "defined":
-            x = Ctx(ar, P, controller)
-            try:
-                plan = accept(x, nb) if nb.p is None else plan_for(x, nb)
-                for name, cond in conditions(ar, P, plan):
-                    x.require(cond, name)
-            except Undefined as e:
-                return Verdict(True, None, str(e))
-            except Infeasible:
-                pass
+            # The decision itself, not its fallback: an undefined formula makes the plan
+            # with ``feasible`` False (``controllers.decide``), a failed check none.
+            own = decide(ar, P, nb, controller)
+            if own is not None and not own.feasible:
+                return Verdict(True, None, own.note)
             return Verdict(False, note="every formula is defined at this state")
         plan = decide_or_fallback(ar, P, nb, controller)
         if plan.path != path:
@@ -147,7 +140,7 @@ def shortfall(ar: ExactArith, P: Params, lead: VehiclePlan, follow: VehiclePlan,
     return float(P.S_safe) + max(float(d), 0.0) - float(g)
 
 
-def takes_path(controller: str, shape: Shape, values: dict[str, Fraction], P: Params,
+def takes_path(controller: str | Controller, shape: Shape, values: dict[str, Fraction], P: Params,
                path: tuple[str, ...]) -> bool:
     """Does the exact run of the controller's code at this state take ``path``?"""
     ar = ExactArith()
@@ -162,21 +155,22 @@ def _state(nb: Neighbourhood) -> MergeState:
                       inner=tuple(v for v in (nb.q, nb.qp1) if v is not None))
 
 
-def selected(shape: Shape, values: dict[str, Fraction], P: Params) -> bool:
-    """Does §3.2.1 hand this state to the shape's p (a gap: does ``plan`` accept it)?
+def selected(shape: Shape, values: dict[str, Fraction], P: Params, controller: str | Controller = "reference",
+             path: tuple[str, ...] = ("gap.accept",)) -> bool:
+    """Does §3.2.1 hand this state to the shape's p (a gap: does ``plan`` take ``path``)?
     Only then do ``plan`` and a replay
     in SUMO take the path the decision for p takes.  The offsets are exact; the order is
     ``candidates``' own (which, as in a replay, compares them as floats)."""
     ar = ExactArith()
     try:
         if shape.p is None:  # a gap: plan() reaches gap.accept only when no candidate has a plan
-            return plan(_state(neighbourhood(shape, values, ar)), "reference", P, ar).path == ("gap.accept",)
+            return plan(_state(neighbourhood(shape, values, ar)), controller, P, ar).path == path
         return candidates(ar, P, _state(neighbourhood(shape, values, ar)))[0].id == "p"
     except (Undecided, Undefined):
         return False
 
 
-def plan_takes(controller: str, shape: Shape, values: dict[str, Fraction], P: Params,
+def plan_takes(controller: str | Controller, shape: Shape, values: dict[str, Fraction], P: Params,
                path: tuple[str, ...]) -> bool:
     """Does ``plan`` — the whole decision, as a replay runs it — take ``path`` here, exactly?"""
     ar = ExactArith()

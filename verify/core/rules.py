@@ -29,6 +29,7 @@ from typing import Protocol
 
 import z3
 from mergeproof.strategies.arith import ExactArith
+from mergeproof.strategies.controllers import Controller
 from mergeproof.strategies.kinematics import Piece, common, gap_ge
 from mergeproof.strategies.params import Params
 from mergeproof.strategies.plan import Plan, VehiclePlan
@@ -243,9 +244,9 @@ def in_domain(shape: Shape, dom: Domain, P: Params, values: dict[str, Fraction])
     return all(domain_conditions(ar, recheck.neighbourhood(shape, values, ar), dom, P))
 
 
-def finish(controller: str, shape: Shape, dom: Domain, P: Params, path: tuple[str, ...], obligation: str,
-           detail: str, r: str, m: z3.ModelRef | None, states: Iterable[dict[str, Fraction]], secs: float,
-           traffic: str = "constant") -> Finding:
+def finish(controller: str | Controller, shape: Shape, dom: Domain, P: Params, path: tuple[str, ...],
+           obligation: str, detail: str, r: str, m: z3.ModelRef | None, states: Iterable[dict[str, Fraction]],
+           secs: float, traffic: str = "constant") -> Finding:
     """The status of one obligation instance from the answer ``r`` of its refutation:
     "unsat" is ``proved``; a model is a ``counterexample`` only at one of its candidate
     ``states`` that lies in the domain and that ``recheck.violation`` confirms; the

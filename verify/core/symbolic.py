@@ -46,7 +46,8 @@ class Exit:
 class SymArith:
     """z3-term arithmetic that records guards, axioms and side conditions."""
 
-    def __init__(self, choices: list[bool], oracle: Oracle | None = None, tag: str = "") -> None:
+    def __init__(self, choices: list[bool], oracle: Oracle | None = None, tag: str = "",
+                 exits: bool = True) -> None:
         self.choices = list(choices)
         self.pos = 0
         self.guards: list[z3.BoolRef] = []
@@ -57,6 +58,9 @@ class SymArith:
         self.exits: list[Exit] = []
         self.oracle = oracle
         self.tag = tag  # keeps fresh names of separate explorations apart
+        # ``ref.`` labels are exits only for a controller that declares them so
+        # (``strategies.interface.Controller.exits``): else every side is explored.
+        self.ref_exits = exits
         self._n = 0
         # ``cached``: the same terms are built again and again (a trajectory's pieces, its
         # position at the obligation's t); z3 would hash-cons them, but building costs.
@@ -159,7 +163,7 @@ class SymArith:
         if self.pos < len(self.choices):
             c = self.choices[self.pos]
             forced = False
-        elif label.startswith("ref."):
+        elif self.ref_exits and label.startswith("ref."):
             # reference's own checks: the failing side raises ``Infeasible`` at once and
             # ends in ``fallback``, whose plan does not depend on how it got there.  It
             # is not explored here: ``exits`` records it, and the fallback plan is
@@ -207,7 +211,7 @@ class PathResult:
 
 
 def explore(run: Callable[[SymArith], Any], oracle: Oracle | None = None,
-            max_paths: int = 10_000, tag: str = "") -> list[PathResult]:
+            max_paths: int = 10_000, tag: str = "", exits: bool = True) -> list[PathResult]:
     """All paths of ``run`` (depth first over choice sequences).
 
     With an ``oracle`` a branch side that is unsatisfiable under the path condition is
@@ -219,7 +223,7 @@ def explore(run: Callable[[SymArith], Any], oracle: Oracle | None = None,
         if len(out) >= max_paths:
             raise RuntimeError(f"more than {max_paths} paths")
         prefix = stack.pop()
-        ar = SymArith(prefix, oracle, tag)
+        ar = SymArith(prefix, oracle, tag, exits)
         err: BaseException | None = None
         value = None
         try:
