@@ -74,7 +74,12 @@ IMPORT_PATH = re.compile(f"{_NAME}:{_NAME}")
 
 
 class ControllerError(ValueError):
-    """A controller spec that names no controller (the message says which rule)."""
+    """A controller spec that names no controller: ``str()`` is ``'<spec>': <rule>``."""
+
+    def __init__(self, spec: str, rule: str) -> None:
+        super().__init__(f"{spec!r}: {rule}")
+        self.spec = spec
+        self.rule = rule
 
 
 @dataclass(frozen=True)
@@ -98,21 +103,20 @@ def from_import_path(spec: str) -> Controller:
     spec without ``:``, a module that cannot be imported, a missing attribute, or an
     object that is not a ``Controller``."""
     if not IMPORT_PATH.fullmatch(spec):
-        raise ControllerError(f"{spec!r} is neither a built-in id nor package.module:attr")
+        raise ControllerError(spec, "neither a built-in id nor package.module:attr")
     module, _, attr = spec.partition(":")
     try:
         mod = importlib.import_module(module)
     except Exception as exc:  # noqa: BLE001 - any failure to import is the spec's fault, one line
-        raise ControllerError(f"cannot import module {module!r} of {spec!r}: "
-                              f"{type(exc).__name__}: {exc}") from None
+        raise ControllerError(spec, f"cannot import module {module!r}: {type(exc).__name__}: {exc}") from None
     obj = mod
     for part in attr.split("."):
         if not hasattr(obj, part):
-            raise ControllerError(f"module {module!r} has no attribute {attr!r}")
+            raise ControllerError(spec, f"module {module!r} has no attribute {attr!r}")
         obj = getattr(obj, part)
     if not isinstance(obj, Controller):
-        raise ControllerError(f"{spec!r} is a {type(obj).__name__}, not a "
-                              "mergeproof.strategies.interface.Controller")
+        raise ControllerError(spec, f"is a {type(obj).__name__}, not a "
+                                    "mergeproof.strategies.interface.Controller")
     return obj if obj.name == spec else replace(obj, name=spec)
 
 

@@ -156,7 +156,8 @@ def _replay(args: argparse.Namespace) -> int:
 
 def _controller_type(choices: tuple[str, ...]) -> Callable[[str], str]:
     """``--controller``: an id of ``choices`` or ``package.module:attr`` naming a
-    ``strategies.interface.Controller``, resolved now (a bad one: usage error, exit 2).
+    ``strategies.interface.Controller``, resolved while parsing: a bad one is one line
+    (``InputError``'s form, naming the option and the rule) and exit 2, before any work.
     As ``python -m`` does, the current directory is searched first for the module, so
     ``--controller examples.gap_merger:CONTROLLER`` works from a checkout's root."""
     from mergeproof.strategies.controllers import ControllerError, resolve
@@ -165,16 +166,18 @@ def _controller_type(choices: tuple[str, ...]) -> Callable[[str], str]:
     def parse(text: str) -> str:
         if text in choices:
             return text
-        if not IMPORT_PATH.fullmatch(text):
-            raise argparse.ArgumentTypeError(f"must be one of {', '.join(choices)} or package.module:attr, "
-                                             f"not {text!r}")
-        if "" not in sys.path and os.getcwd() not in sys.path:
-            sys.path.insert(0, os.getcwd())
-        try:
-            resolve(text)
-        except ControllerError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-        return text
+        rule = f"must be one of {', '.join(choices)} or package.module:attr"
+        if IMPORT_PATH.fullmatch(text):
+            if "" not in sys.path and os.getcwd() not in sys.path:
+                sys.path.insert(0, os.getcwd())
+            try:
+                resolve(text)
+                return text
+            except ControllerError as exc:
+                rule = exc.rule
+        # argparse would add its usage lines; bad input is one line (SPEC §6, exit 2).
+        print(f"mergeproof: error: {InputError('--controller', repr(text), rule)}", file=sys.stderr)
+        raise SystemExit(2)
 
     return parse
 

@@ -1,0 +1,1 @@
+"""Example controllers (``--controller examples.gap_merger:CONTROLLER`` from the repository root)."""
