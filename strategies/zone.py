@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from .arith import FLOAT, Arith, Num
-from .controllers import Admit, plan
+from .controllers import Admit, Controller, plan
 from .kinematics import Trajectory
 from .params import DEFAULT, Params
 from .plan import Plan, VehiclePlan
@@ -84,7 +84,7 @@ def commit(ar: Arith, P: Params, p: Plan, hold: Num | None = None) -> tuple[Comm
     return tuple(Committed(vp, until) for vp in p.vehicles)
 
 
-def coordinate(zone: Zone, controller: str, P: Params = DEFAULT, ar: Arith = FLOAT,
+def coordinate(zone: Zone, controller: str | Controller, P: Params = DEFAULT, ar: Arith = FLOAT,
                hold: Num | None = None, admit: Admit | None = None, budget: int | None = None
                ) -> tuple[Plan, ...]:
     """One decision per vehicle of ``zone.ramp``, front to back (the order of the

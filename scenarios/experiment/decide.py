@@ -25,7 +25,7 @@ from mergeproof.scenarios.replay_sumo import SPEED, Results
 from mergeproof.scenarios.replay_tracks import EPS_T
 from mergeproof.strategies.arith import FLOAT, Undefined
 from mergeproof.strategies.cases import Ctx, Infeasible, plan_for
-from mergeproof.strategies.controllers import fallback
+from mergeproof.strategies.controllers import fallback_of
 from mergeproof.strategies.domain import mainline_in_domain, ramp_in_domain
 from mergeproof.strategies.kinematics import Trajectory
 from mergeproof.strategies.plan import LANES, Plan, VehiclePlan
@@ -60,8 +60,10 @@ HOLD = 10.0
 
 def why_not(ctl: Preemptive, nb: Neighbourhood) -> str:
     """Diagnosis for the report only (the decision was the coordinator's): the case path
-    and the first check the plan for p fails, named by ``strategies`` itself (vehicle ids
-    replaced by their roles)."""
+    and the first check reference's plan for p fails, named by ``strategies`` itself
+    (vehicle ids replaced by their roles).  Another controller's decide is opaque here."""
+    if ctl.controller.name != "reference":
+        return "no plan adopted"
     x = Ctx(FLOAT, ctl.P, "reference", True)
     try:
         bad = failing(FLOAT, ctl.P, plan_for(x, nb))
@@ -122,7 +124,7 @@ def committed(ctl: Preemptive, res: Results, rows: LaneRows, t: float, due: set[
             elif li == 0 and vid not in due and vid not in ctl.owner:
                 R = Vehicle(vid, ctl.vtypes[vid], "ramp", x, v)
                 if vid in ctl.waiting:
-                    out.append(Committed(fallback(FLOAT, P, R).vehicles[0]))
+                    out.append(Committed(fallback_of(FLOAT, P, R, ctl.controller).vehicles[0]))
                 else:  # short of the zone: IDM's, at its speed
                     out.append(Committed(VehiclePlan(vid, R.vtype, "ramp", Trajectory.constant(FLOAT, x, v))))
     return tuple(out)
@@ -136,7 +138,7 @@ def round_of(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows
     ramp = tuple(Vehicle(R, ctl.vtypes[R], "ramp", x, res[R][SPEED]) for x, R in due)
     cm = committed(ctl, res, rows, t, {R for _, R in due})
     zone = Zone(ramp, outer, inner, cm, frozenset(ctl.braking))
-    plans = coordinate(zone, "reference", P, FLOAT, HOLD,
+    plans = coordinate(zone, ctl.controller, P, FLOAT, HOLD,
                        lambda pl, state: reject(ctl, pl, state, res, rows) is None, MAX_CANDIDATES)
     n_before = len(cm)
     d0 = time.perf_counter()
@@ -149,7 +151,7 @@ def round_of(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows
         inside = main_inside and ramp_in_domain(R, P)  # = strategies.domain.in_domain(state)
         ctl.domain_time += time.perf_counter() - d0
         st.out_of_domain += not inside
-        if pl.path != ("fallback",):
+        if pl.feasible and pl.path != ("fallback",):  # an unchecked controller's may be neither
             st.adopted += 1
             st.chained += n_before > 0
             st.adopted_out_of_domain += not inside

@@ -30,6 +30,7 @@ from mergeproof.scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN, SPEED_MOD
 from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED, Results
 from mergeproof.scenarios.replay_tracks import Track, complete_lane_change, tracks
 from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.controllers import resolve
 from mergeproof.strategies.params import Params
 from mergeproof.strategies.plan import LANES, Plan
 
@@ -48,8 +49,10 @@ class Active:
 class Preemptive:
     """The ``preemptive`` strategy in one run (module docstrings here and of the package)."""
 
-    def __init__(self, P: Params, geo: Geometry, vtypes: dict[str, str], lane_map: LaneMap) -> None:
+    def __init__(self, P: Params, geo: Geometry, vtypes: dict[str, str], lane_map: LaneMap,
+                 controller: str = "reference") -> None:
         self.P, self.geo, self.vtypes, self.lane_map = P, geo, vtypes, lane_map
+        self.controller = resolve(controller)  # the one that plans (``decide.round_of``), resolved once
         self.v_max, self.dt, self.S = float_at_most(P.v_max), float(P.step), float(P.S_safe)
         self.length = {k: float(v.length) for k, v in P.types.items()}
         self.decel = {k: float(v.decel) for k, v in P.types.items()}

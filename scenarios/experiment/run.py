@@ -89,8 +89,9 @@ def under_plan(ctl: Any) -> set[str]:
     return out
 
 
-def run(spec: RunSpec, P: Params = DEFAULT) -> dict[str, Any]:
-    """Simulate ``spec`` in this process's libsumo and return its measurements."""
+def run(spec: RunSpec, P: Params = DEFAULT, controller: str = "reference") -> dict[str, Any]:
+    """Simulate ``spec`` in this process's libsumo and return its measurements;
+    ``preemptive`` plans with ``controller`` (``strategies.controllers.resolve``)."""
     import libsumo
 
     if spec.strategy not in STRATEGIES:
@@ -110,7 +111,7 @@ def run(spec: RunSpec, P: Params = DEFAULT) -> dict[str, Any]:
             libsumo.load(opts)
         else:
             libsumo.start(["sumo", *opts])
-        out, end = simulate(spec, P, geo, deps, vtypes)
+        out, end = simulate(spec, P, geo, deps, vtypes, controller)
         libsumo.load(["-n", str(net), "--no-step-log", "true", "--end", "0"])  # flush the outputs
         depart_delay: dict[str, float] = {}
         out["tripinfo"] = tripinfo(trip, spec.warmup, P, depart_delay)
@@ -130,7 +131,8 @@ def run(spec: RunSpec, P: Params = DEFAULT) -> dict[str, Any]:
 
 
 def simulate(
-    spec: RunSpec, P: Params, geo: Geometry, deps: list[Any], vtypes: dict[str, str]
+    spec: RunSpec, P: Params, geo: Geometry, deps: list[Any], vtypes: dict[str, str],
+    controller: str = "reference",
 ) -> tuple[dict[str, Any], RunEnd]:
     import libsumo
 
@@ -143,7 +145,7 @@ def simulate(
         decel_dv={d.id: (float(P.types[d.vtype].decel) + 1e-6) * dt for d in deps},
         x_in={d.id: section(d.origin, P)[0] for d in deps}, measured=measured,
     )
-    ctl = Preemptive(P, geo, vtypes, lane_map) if spec.strategy == "preemptive" else None
+    ctl = Preemptive(P, geo, vtypes, lane_map, controller) if spec.strategy == "preemptive" else None
     controlled = {d.id for d in deps if origin_of(d.id) == "ramp"}
     collisions: list[dict[str, Any]] = []
     seen: set[frozenset[str]] = set()

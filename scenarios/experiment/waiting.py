@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from mergeproof.scenarios.experiment.observe import LaneRows
 from mergeproof.scenarios.replay_sumo import SPEED, Results
 from mergeproof.strategies.arith import FLOAT
-from mergeproof.strategies.controllers import fallback
+from mergeproof.strategies.controllers import fallback_of
 from mergeproof.strategies.state import Vehicle
 
 if TYPE_CHECKING:
@@ -30,5 +30,6 @@ def wait(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:
         if R not in ctl.waiting or R in ctl.owner:
             continue
         v_R = res[R][SPEED]
-        traj = fallback(FLOAT, ctl.P, Vehicle(R, ctl.vtypes[R], "ramp", x_R, v_R)).vehicles[0].traj
+        R_now = Vehicle(R, ctl.vtypes[R], "ramp", x_R, v_R)
+        traj = fallback_of(FLOAT, ctl.P, R_now, ctl.controller).vehicles[0].traj
         veh_api.setSpeed(R, min(ctl.v_max, max(0.0, traj.speed(FLOAT, ctl.dt))))
