@@ -4,16 +4,16 @@ Nobody cooperates: the ramp vehicle R keeps its speed v_0 and merges into a gap 
 outer lane as soon as its whole body is on the acceleration lane (x = L_R), if
 
 * it is fast enough for Eq (15) (v_0 >= v_min), and
-* the gap's leader l is no slower than R and, at the merge instant, far enough ahead
-  for R's braking room behind it (``shield.room_spacing`` plus ``plan_margin``), and
-* the gap's follower f is, at the merge instant, at least S_safe + ``plan_margin``
-  behind R.
+* the gap's leader l is, at the merge instant, far enough ahead for R's braking room
+  behind it (``shield.room_spacing`` plus ``plan_margin``), and
+* the gap's follower f is no faster than R and, at the merge instant, far enough
+  behind for its own braking room.
 
-The honest flaw: the follower is judged by its gap at the merge instant only.  Its
-closing speed is forgotten, so a follower faster than R eats the gap after the merge
-(``gap.continuous`` fails in the constant model, and ``gap.merge`` in the braking model,
-where f needs room to brake).  Without a gap it takes, R falls back (the built-in
-``fallback``: it comes to rest short of the lane end).
+The honest flaw: the leader is judged by its gap at the merge instant only.  R's
+closing speed is forgotten, so behind a leader slower than R the gap shrinks after the
+merge while R keeps v_0 (``gap.continuous`` fails in the constant model, and in the
+braking model, where R needs more room behind a slower leader).  Without a gap it
+takes, R falls back (the built-in ``fallback``: it comes to rest short of the lane end).
 
 Written over the arithmetic interface (``mergeproof.strategies.arith``): numbers only
 through ``ar``, branches only on ``ar.decide``, so ``mergeproof prove`` and ``corners``
@@ -47,13 +47,15 @@ def decide(ar: Arith, P: Params, nb: Neighbourhood) -> Plan | None:
         t_m, x_m = zero, R.x
     if lead is not None:
         ahead = lead.x + lead.v * t_m - ar.num(P.types[lead.vtype].length) - x_m
+        # The flaw: the gap at the merge instant only, not where R's speed takes it next
+        # (the room is the one behind a leader no slower than R).
         room = room_spacing(ar, P, R.vtype, lead.vtype, R.v) + margin
-        if not ar.decide(ar.and_(ar.le(R.v, lead.v), ar.le(room, ahead)), "gm.leader_ok"):
+        if not ar.decide(ar.le(room, ahead), "gm.leader_ok"):
             return None
     if follow is not None:
         behind = x_m - L - (follow.x + follow.v * t_m)
-        # The flaw: the gap at the merge instant only, not where f's speed takes it next.
-        if not ar.decide(ar.le(ar.num(P.S_safe) + margin, behind), "gm.follower_ok"):
+        room = room_spacing(ar, P, follow.vtype, R.vtype, follow.v) + margin
+        if not ar.decide(ar.and_(ar.le(follow.v, R.v), ar.le(room, behind)), "gm.follower_ok"):
             return None
     vp = VehiclePlan(R.id, R.vtype, "ramp", Trajectory.constant(ar, R.x, R.v), t_m, "outer")
     return Plan("gap_merger", PATH, True, (vp,), merge_time=t_m, merge_x=x_m,
