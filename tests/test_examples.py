@@ -67,6 +67,7 @@ def test_the_counterexample_collides_in_sumo_and_replays_as_a_corpus_file(
     assert replay_scenario(scn, "reference")["verdict"] == "safe"
     corpus = tmp_path / "corpus"
     corpus.mkdir()
-    (corpus / "slow-leader.json").write_text(json.dumps({**doc, "expect": {GM: "collision"}}), encoding="utf-8")
+    text = json.dumps({**doc, "expect": {GM: "collision"}})
+    (corpus / "slow-leader.json").write_text(text, encoding="utf-8")
     assert main(["replay", str(corpus), "--controller", GM]) == 0
     assert "(expected collision: ok)" in capsys.readouterr().out
