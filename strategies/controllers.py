@@ -30,20 +30,20 @@ __all__ = ["CONTROLLERS", "PAPER", "REFERENCE", "Admit", "Controller", "Controll
            "as_controller", "decide", "decide_or_fallback", "fallback", "plan", "resolve"]
 
 
-def case_logic(ar: Arith, P: Params, nb: Neighbourhood, name: str, sound: bool) -> Plan | None:
+def case_logic(ar: Arith, P: Params, nb: Neighbourhood, label: str, sound: bool) -> Plan | None:
     """The case logic of ``cases`` / ``accept`` for one neighbourhood, then (``sound``:
     reference) its plan check: None when a check of ``reference`` fails; ``paper`` always
     commits (an undefined formula gives a plan with ``feasible`` False and no vehicles)."""
-    x = Ctx(ar, P, name, sound)
+    x = Ctx(ar, P, label, sound)
     try:
         plan = accept(x, nb) if nb.p is None else plan_for(x, nb)
-        for check, cond in conditions(ar, P, plan):  # one guard each: proofs slice by name
-            x.require(cond, PLAN_CHECK + check)
+        for name, cond in conditions(ar, P, plan):  # one guard each: proofs slice by name
+            x.require(cond, PLAN_CHECK + name)
         return plan
     except Infeasible:
         return None
     except Undefined as e:
-        return Plan(name, tuple(x.path), False, note=str(e), coop=nb.p.id)
+        return Plan(label, tuple(x.path), False, note=str(e), coop=nb.p.id)
 
 
 def _paper(ar: Arith, P: Params, nb: Neighbourhood) -> Plan | None:

@@ -82,8 +82,8 @@ def test_shapes_follow_the_flags() -> None:
     assert len(for_controller("reference")) == len(shapes())
 
 
-def _state(follow_x: float, follow_v: float) -> MergeState:
-    R = Vehicle("R", "CAV", "ramp", -100.0, 20.0)
+def _state(follow_x: float, follow_v: float, v_R: float = 20.0) -> MergeState:
+    R = Vehicle("R", "CAV", "ramp", -100.0, v_R)
     return MergeState(R, (Vehicle("l", "CAV", "outer", 120.0, 25.0), Vehicle("f", "CAV", "outer", follow_x,
                                                                              follow_v)), ())
 
@@ -92,8 +92,8 @@ def test_plan_runs_a_gap_only_controller_and_stamps_its_name() -> None:
     pl = plan(_state(-200.0, 20.0), GM, P, FLOAT)
     assert pl.path == ("take_gap",) and pl.controller == GM and pl.feasible
     assert pl.vehicle("R").to_lane == "outer"
-    # a follower right behind the merge point: no gap is taken, the built-in fallback is
-    pl = plan(_state(-1.0, 20.0), GM, P, FLOAT)
+    # R below v_min (Eq (15)): no gap is taken, the built-in fallback is
+    pl = plan(_state(-200.0, 20.0, 10.0), GM, P, FLOAT)
     assert pl.path == ("fallback",) and pl.controller == GM
 
 

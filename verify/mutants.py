@@ -77,7 +77,7 @@ def _e(module: str, function: str, op: str, k: int = 0, old: str = "", new: str 
     return Edit(module, function, op, k, old, new)
 
 
-NO_CHECK = _e(K, "decide", "drop", old="for name, cond in conditions(ar, P, plan)")
+NO_CHECK = _e(K, "case_logic", "drop", old="for name, cond in conditions(ar, P, plan)")
 
 
 def _nocheck(name: str, edit: Edit, shapes: tuple[int, ...], what: str, expect: str) -> Mutant:
