@@ -1,7 +1,8 @@
 """The example controller ``examples/gap_merger.py`` end to end: ``prove`` finds its one
 flaw (a leader slower than R, its closing speed forgotten) as a counterexample confirmed
 exactly, everything else proved; the counterexample collides in SUMO under the example
-and not under ``reference``; as a corpus file with ``expect`` it replays as expected."""
+and not under ``reference``; as a corpus file with ``expect`` it replays as expected; the
+experiment runs it."""
 
 from __future__ import annotations
 
@@ -9,8 +10,10 @@ import json
 from pathlib import Path
 
 import pytest
+from mergeproof.scenarios.experiment import RunSpec, run
 from mergeproof.scenarios.replay import replay_scenario
 from mergeproof.scenarios.scenario import validate
+from mergeproof.strategies.params import DEFAULT
 from mergeproof.verify.cli import main
 from mergeproof.verify.core.domain import for_controller
 from mergeproof.verify.prove import prove
@@ -41,8 +44,7 @@ def test_prove_finds_the_flaw_and_nothing_else(report: dict) -> None:
     ce = entry(report, "gap.continuous", PATH)
     assert ce["status"] == "counterexample"
     leader = next(v for v in ce["counterexample"]["vehicles"] if v["id"] == "pm1")
-    R = next(v for v in ce["counterexample"]["vehicles"] if v["id"] == "R")
-    assert leader["v"] < R["v"]  # the flaw: a slower leader
+    assert leader["v"] < DEFAULT.v_max - DEFAULT.speed_order  # the flaw: a leader slower than R's v*
     for e in report["obligations"]:
         if e["status"] != "proved":
             assert e["status"] == "counterexample" and e["path"] == PATH, e
@@ -71,3 +73,11 @@ def test_the_counterexample_collides_in_sumo_and_replays_as_a_corpus_file(
     (corpus / "slow-leader.json").write_text(text, encoding="utf-8")
     assert main(["replay", str(corpus), "--controller", GM]) == 0
     assert "(expected collision: ok)" in capsys.readouterr().out
+
+
+@pytest.mark.sumo
+def test_the_experiment_runs_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(ROOT))
+    out = run(RunSpec(1000, 300, "preemptive", 1, 60.0, 60.0), controller=GM)
+    ctl = out["control"]
+    assert ctl["merged_paths"].get("take_gap", 0) > 0 and ctl["unplanned_merges"] == 0
