@@ -1,7 +1,7 @@
 """The example controller ``examples/gap_merger.py`` end to end: ``prove`` finds its one
 flaw (a leader slower than R, its closing speed forgotten) as a counterexample confirmed
-exactly, everything else proved; the counterexample collides in SUMO under the example
-and not under ``reference``; as a corpus file with ``expect`` it replays as expected; the
+exactly, everything else proved; a corner case of the braking model collides in SUMO
+under the example and not under ``reference``; as a corpus file with ``expect`` it replays as expected; the
 experiment runs it."""
 
 from __future__ import annotations
@@ -15,7 +15,9 @@ from mergeproof.scenarios.replay import replay_scenario
 from mergeproof.scenarios.scenario import validate
 from mergeproof.strategies.params import DEFAULT
 from mergeproof.verify.cli import main
-from mergeproof.verify.core.domain import for_controller
+from mergeproof.verify.core.domain import Domain, for_controller
+from mergeproof.verify.corners import corners
+from mergeproof.verify.corners import report as corners_report
 from mergeproof.verify.prove import prove
 
 GM = "examples.gap_merger:CONTROLLER"
@@ -23,15 +25,21 @@ ROOT = Path(__file__).resolve().parents[1]
 PATH = ["take_gap"]
 
 
+# R a CAV in every gap shape taken as early as Eq (15) allows: 9 of the 36 it meets.
+TODO = [s for s in for_controller(GM) if s.R == "CAV" and not s.match]
+
+
 @pytest.fixture(scope="module")
-def report() -> dict:
+def checkout() -> None:
     mp = pytest.MonkeyPatch()
     mp.syspath_prepend(str(ROOT))  # ``examples`` from the checkout's root, as ``python -m`` has it
-    # R a CAV in every gap shape taken as early as Eq (15) allows: 9 of the 36 it meets.
-    todo = [s for s in for_controller(GM) if s.R == "CAV" and not s.match]
-    rep, _ = prove(GM, shape_list=todo, workers=1)
-    yield rep
+    yield
     mp.undo()
+
+
+@pytest.fixture(scope="module")
+def report(checkout: None) -> dict:
+    return prove(GM, shape_list=TODO, workers=1)[0]
 
 
 def entry(rep: dict, ob: str, path: list[str], traffic: str = "constant") -> dict:
@@ -57,11 +65,16 @@ def test_prove_finds_the_flaw_and_nothing_else(report: dict) -> None:
 
 
 @pytest.mark.sumo
-def test_the_counterexample_collides_in_sumo_and_replays_as_a_corpus_file(
-        report: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
-    monkeypatch.syspath_prepend(str(ROOT))
-    doc = entry(report, "gap.continuous", PATH)["counterexample"]
+def test_a_corner_case_collides_in_sumo_and_replays_as_a_corpus_file(
+        checkout: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The braking model's corner case: a slow truck ahead brakes to rest (SPEC §4 actions)
+    # in front of a truck R that merged behind it at v*.
+    shape = next(s for s in for_controller(GM) if (s.R, s.pm1, s.pp1, s.match) == ("CAT", "CAT", None, True))
+    found = corners(GM, 1, 0, Domain(), workers=1, shape_list=[shape])
+    rep = corners_report(GM, found, 0.0, Domain(), DEFAULT)
+    doc = next(e["counterexample"] for e in rep["obligations"]
+               if (e["id"], e["traffic"], e["written"]) == ("gap.continuous", "braking", True))
+    assert doc["name"].startswith("examples_gap_merger-CONTROLLER-gap_continuous-braking-take_gap")
     scn = validate(doc, "<counterexample>")
     res = replay_scenario(scn, GM)
     assert res["path"] == PATH and res["verdict"] == "collision"
@@ -76,8 +89,7 @@ def test_the_counterexample_collides_in_sumo_and_replays_as_a_corpus_file(
 
 
 @pytest.mark.sumo
-def test_the_experiment_runs_it(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.syspath_prepend(str(ROOT))
+def test_the_experiment_runs_it(checkout: None) -> None:
     out = run(RunSpec(1000, 300, "preemptive", 1, 60.0, 60.0), controller=GM)
     ctl = out["control"]
     assert ctl["merged_paths"].get("take_gap", 0) > 0 and ctl["unplanned_merges"] == 0
