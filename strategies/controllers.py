@@ -23,7 +23,6 @@ from .plan import Plan, VehiclePlan
 from .safety import PLAN_CHECK, conditions, traffic_conditions
 from .state import MergeState, Neighbourhood, Vehicle, candidates, gaps, neighbourhood
 
-CONTROLLERS = ("paper", "reference")
 #: A caller's extra test on a plan that passed every check (``plan``'s ``admit``).
 Admit = Callable[[Plan, MergeState], bool]
 __all__ = ["CONTROLLERS", "PAPER", "REFERENCE", "Admit", "Controller", "ControllerError", "PLAN_CHECK",
@@ -43,7 +42,7 @@ def case_logic(ar: Arith, P: Params, nb: Neighbourhood, label: str, sound: bool)
     except Infeasible:
         return None
     except Undefined as e:
-        return Plan(label, tuple(x.path), False, note=str(e), coop=nb.p.id)
+        return Plan(label, tuple(x.path), False, note=str(e), coop=None if nb.p is None else nb.p.id)
 
 
 def _paper(ar: Arith, P: Params, nb: Neighbourhood) -> Plan | None:
@@ -60,6 +59,7 @@ PAPER = Controller("paper", _paper)
 #: checks, proved exits to ``fallback``, the runtime shield.
 REFERENCE = Controller("reference", _reference, gaps=True, checked=True, exits=True, shield=True)
 BUILTIN = {c.name: c for c in (PAPER, REFERENCE)}
+CONTROLLERS = tuple(BUILTIN)  # the built-in ids: "paper", "reference"
 
 
 def resolve(spec: str) -> Controller:
