@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TextIO
@@ -85,10 +86,38 @@ def _ids(ids: Sequence[str]) -> str:
     return ", ".join(ids)
 
 
+def _controller_type(choices: tuple[str, ...]) -> Callable[[str], str]:
+    """``--controller``: an id of ``choices`` or ``package.module:attr`` naming a
+    ``strategies.interface.Controller``, resolved while parsing: a bad one is one line
+    (``InputError``'s form, naming the option and the rule) and exit 2, before any work.
+    As ``python -m`` does, the current directory is searched first for the module, so
+    ``--controller examples.gap_merger:CONTROLLER`` works from a checkout's root."""
+    from mergeproof.strategies.controllers import ControllerError, resolve
+    from mergeproof.strategies.interface import IMPORT_PATH
+
+    def parse(text: str) -> str:
+        if text in choices:
+            return text
+        rule = f"must be one of {', '.join(choices)} or package.module:attr"
+        if IMPORT_PATH.fullmatch(text):
+            if "" not in sys.path and os.getcwd() not in sys.path:
+                sys.path.insert(0, os.getcwd())
+            try:
+                resolve(text)
+                return text
+            except ControllerError as exc:
+                rule = exc.rule
+        # argparse would add its usage lines; bad input is one line (SPEC §6, exit 2).
+        print(f"mergeproof: error: {InputError('--controller', repr(text), rule)}", file=sys.stderr)
+        raise SystemExit(2)
+
+    return parse
+
+
 def _add_controller(p: argparse.ArgumentParser, choices: tuple[str, ...] = CONTROLLERS) -> None:
     p.add_argument(
-        "--controller", choices=choices, default="reference", metavar="C",
-        help=f"controller id: {_ids(choices)} (default: reference)",
+        "--controller", type=_controller_type(choices), default="reference", metavar="C",
+        help=f"controller: {_ids(choices)} or package.module:attr (default: reference)",
     )
 
 
