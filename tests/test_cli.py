@@ -291,9 +291,9 @@ def test_help_lists_every_valid_id_and_every_default(
     for expected in HELP_DEFAULTS[verb]:
         assert expected in text, expected
     if verb in ("prove", "corners", "fuzz"):
-        assert f"controller id: {', '.join(PLANNING_CONTROLLERS)} (default: reference)" in text
+        assert f"controller: {', '.join(PLANNING_CONTROLLERS)} or package.module:attr (default: reference)" in text
     if verb == "replay":
-        assert f"controller id: {', '.join(CONTROLLERS)} (default: reference)" in text
+        assert f"controller: {', '.join(CONTROLLERS)} or package.module:attr (default: reference)" in text
     if verb == "prove":
         assert ", ".join(CASE_IDS) in text and ", ".join(OBLIGATIONS) in text
 

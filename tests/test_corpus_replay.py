@@ -25,7 +25,7 @@ def results() -> dict[tuple[str, str], dict[str, Any]]:
             scn = load(path)
             for c in CONTROLLERS:
                 out[path.stem, c] = replay_scenario(scn, c, rp)
-        assert rp.starts == 1  # one SUMO process for the whole corpus
+        assert rp.starts <= 1  # one SUMO process for the whole corpus (one already running is reused)
     return out
 
 

@@ -7,6 +7,7 @@ experiment runs it."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -22,6 +23,10 @@ from mergeproof.verify.prove import prove
 
 GM = "examples.gap_merger:CONTROLLER"
 ROOT = Path(__file__).resolve().parents[1]
+# As for a user's module: importable from where it lives (the CLI puts the current
+# directory first; this module may run from anywhere).
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 PATH = ["take_gap"]
 
 

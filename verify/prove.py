@@ -191,6 +191,9 @@ def prove(controller: str | Controller = "reference", dom: Domain | None = None,
     # merge.proved rests on every obligation of the merging paths: they are all checked.
     only = frozenset([obligation]) if obligation and obligation != "merge.proved" else None
     todo = for_controller(controller, shape_list)
+    # merge.proved is about every merging path: only a run over every shape can state it
+    # (``check`` hands its list even when it is all of them).
+    every_shape = len(todo) == len(for_controller(controller))
     if case:
         # Only the shapes whose paths may pass through the case are explored at all.
         todo = [s for s in todo if case in reachable(controller, s)]
@@ -220,7 +223,7 @@ def prove(controller: str | Controller = "reference", dom: Domain | None = None,
         # premise of ``plan``'s whole-state checks, which only a checked controller applies;
         # about every path at once, like coverage, so not part of a report about one case.
         report["lemmas"] = pair.prove_all(P)
-    if obligation in (None, "merge.proved") and not case and shape_list is None:
+    if obligation in (None, "merge.proved") and not case and every_shape:
         entry = merge_proved(report)
         if obligation:
             report["obligations"] = []

@@ -40,6 +40,11 @@ def _shield(proof: dict) -> list[str]:
     return out + [""]
 
 
+def _merge_proved(proof: dict) -> list[str]:
+    mp = [e for e in proof["obligations"] if e["id"] == "merge.proved"]
+    return [f"### `merge.proved`: {mp[0]['status']}", "", mp[0].get("note", ""), ""] if mp else []
+
+
 def _lemmas(proof: dict) -> list[str]:
     lem = proof.get("lemmas", [])
     if not lem:
@@ -83,6 +88,7 @@ def verification(result: dict) -> str:
         *_matrix(proof),
         "",
         *_shield(proof),
+        *_merge_proved(proof),
         *_lemmas(proof),
     ]
     cov = [e for e in proof["obligations"] if e["id"] in ("coverage", "vacuity")]
