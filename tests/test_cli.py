@@ -291,7 +291,8 @@ def test_help_lists_every_valid_id_and_every_default(
     for expected in HELP_DEFAULTS[verb]:
         assert expected in text, expected
     if verb in ("prove", "corners", "fuzz"):
-        assert f"controller: {', '.join(PLANNING_CONTROLLERS)} or package.module:attr (default: reference)" in text
+        ids = ", ".join(PLANNING_CONTROLLERS)
+        assert f"controller: {ids} or package.module:attr (default: reference)" in text
     if verb == "replay":
         assert f"controller: {', '.join(CONTROLLERS)} or package.module:attr (default: reference)" in text
     if verb == "prove":
