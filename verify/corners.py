@@ -307,5 +307,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
             name = e["counterexample"]["name"] if e.get("written", True) else f"(not written: {e['actions']})"
             print(f"  {e['id']:<16} {e['traffic']:<8} {' > '.join(e['path'])}  margin {e['margin']}  {name}")
         print(f"  braking model: {rep['braking_scenarios']}")
-    # A partial search that found nothing has not shown that there is nothing to find.
-    return 1 if files or sel.partial else 0
+    # SPEC §6: any counterexample found falls short, written as a scenario or not (a
+    # braking-model one whose script cannot be written down); a partial search that found
+    # nothing has not shown that there is nothing to find.
+    return 1 if rep["obligations"] or sel.partial else 0
