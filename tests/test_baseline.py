@@ -45,6 +45,7 @@ def _doc() -> dict:
             ],
             "lemmas": [{"id": "pair.piece", "detail": "one window", "status": "proved", "seconds": 0.0}],
         },
+        "verdict": {"ok": False, "shortfalls": ["reference proof: 0 counterexample, 1 unknown"]},
         "replays": {"corpus": {
             "reference": [{"scenario": "adjust-p", "verdict": "safe"},
                           {"scenario": "fallback", "verdict": "safe"}],
@@ -187,6 +188,8 @@ def test_load_refuses_what_is_not_a_report(tmp_path: Path, content: bytes | str,
         (lambda d: d["proof"]["obligations"][1].pop("id"), "proof.obligations[1].id"),
         (lambda d: d["proof"]["lemmas"][0].update(status=None), "proof.lemmas[0].status"),
         (lambda d: d.pop("replays"), "replays.corpus"),
+        (lambda d: d["verdict"].update(shortfalls="none"), "verdict.shortfalls"),
+        (lambda d: d.update(controller=3), "controller"),
         (lambda d: d["replays"]["corpus"]["paper"][0].update(verdict="fine"),
          "replays.corpus.paper[0].verdict"),
     ],
@@ -197,6 +200,16 @@ def test_load_names_the_field_that_breaks_the_format(tmp_path: Path, edit, field
     with pytest.raises(InputError) as err:
         load(_write(tmp_path, json.dumps(doc)))
     assert err.value.field == field
+
+
+def test_load_refuses_the_baseline_of_another_controller(tmp_path: Path) -> None:
+    f = _write(tmp_path, json.dumps({**_doc(), "controller": "examples.gap_merger:CONTROLLER"}))
+    assert load(f, "examples.gap_merger:CONTROLLER")["controller"] == "examples.gap_merger:CONTROLLER"
+    with pytest.raises(InputError) as err:
+        load(f)  # checking reference
+    assert err.value.field == "controller" and "'reference'" in err.value.rule
+    with pytest.raises(InputError):
+        load(_write(tmp_path, json.dumps(_doc())), "examples.gap_merger:CONTROLLER")  # no key: reference's
 
 
 def test_load_refuses_a_missing_file_a_directory_and_a_fifo(tmp_path: Path) -> None:

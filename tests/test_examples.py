@@ -7,6 +7,7 @@ experiment runs it."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from mergeproof.scenarios.replay import replay_scenario
 from mergeproof.scenarios.scenario import validate
 from mergeproof.strategies.params import DEFAULT
 from mergeproof.verify.cli import main
-from mergeproof.verify.core.domain import Domain, for_controller
+from mergeproof.verify.core.domain import Domain, for_controller, shapes
 from mergeproof.verify.corners import corners
 from mergeproof.verify.corners import report as corners_report
 from mergeproof.verify.prove import prove
@@ -91,6 +92,39 @@ def test_a_corner_case_collides_in_sumo_and_replays_as_a_corpus_file(
     (corpus / "slow-leader.json").write_text(text, encoding="utf-8")
     assert main(["replay", str(corpus), "--controller", GM]) == 0
     assert "(expected collision: ok)" in capsys.readouterr().out
+
+
+@pytest.mark.sumo
+def test_check_gates_it_against_its_own_baseline(checkout: None, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    # One gap shape (a CAV leader, no follower), a one-file corpus: the README's `check`
+    # with a baseline, small.  Its flaw is a shortfall of every run; against a baseline
+    # that has it too the gate holds (exit 0), against one that claims more it fails.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "corpus").mkdir()
+    corpus_file = ROOT / "scenarios" / "corpus" / "fallback.json"
+    (tmp_path / "corpus" / "fallback.json").write_bytes(corpus_file.read_bytes())
+    shape = next(i for i, s in enumerate(shapes())
+                 if (s.R, s.p, s.pm1, s.pp1, s.match) == ("CAV", None, "CAV", None, False))
+    args = ["check", "--controller", GM, "--shapes", f"{shape}-{shape}", "--corpus", "corpus", "--no-cache"]
+    assert main(args) == 1
+    out = tmp_path / "mergeproof-out" / "check" / GM
+    doc = json.loads((out / "verification.json").read_text())
+    assert doc["controller"] == GM and not (tmp_path / "reports").exists()
+    assert any(e["status"] == "counterexample" for e in doc["proof"]["obligations"])  # the flaw
+    assert set(doc["replays"]["corpus"]) == {GM, "reference", "none"}
+    assert "no_merge_on_corner_states" in doc["verdict"] and "corners-paper.md" not in os.listdir(out)
+    base = tmp_path / "base.json"
+    base.write_text(json.dumps(doc))
+    capsys.readouterr()
+    assert main([*args, "--baseline", str(base)]) == 0
+    assert "0 regressions" in capsys.readouterr().out
+    proved = next(e for e in doc["proof"]["obligations"] if e["status"] == "proved")
+    proved["path"] = ["take_gap", "somewhere else"]  # the baseline proved one more obligation
+    base.write_text(json.dumps(doc))
+    assert main([*args, "--baseline", str(base)]) == 1
+    assert "REGRESSION obligation" in capsys.readouterr().out
 
 
 @pytest.mark.sumo

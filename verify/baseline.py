@@ -93,6 +93,11 @@ def validate(doc: Any, file: str) -> dict:
     _check_entries(proof.get("obligations"), file, "proof.obligations", True)
     if proof.get("lemmas") is not None:
         _check_entries(proof["lemmas"], file, "proof.lemmas", False)
+    verdict = doc.get("verdict")
+    _need(isinstance(verdict, dict) and isinstance(verdict.get("shortfalls"), list)
+          and all(isinstance(x, str) for x in verdict["shortfalls"]), file, "verdict.shortfalls",
+          "must be a list of strings")
+    _need(isinstance(doc.get("controller", "reference"), str), file, "controller", "must be a string")
     replays = doc.get("replays")
     _need(isinstance(replays, dict) and isinstance(replays.get("corpus"), dict), file, "replays.corpus",
           "must be an object: controller -> list of mergeproof.replay/1 results")
@@ -107,8 +112,9 @@ def validate(doc: Any, file: str) -> dict:
     return doc
 
 
-def load(path: str) -> dict:
-    """Read and validate a baseline before any work is done (a bad one costs no run)."""
+def load(path: str, controller: str = "reference") -> dict:
+    """Read and validate a baseline of ``controller`` before any work is done (a bad one
+    costs no run).  A report from before the key ``controller`` is one of reference."""
     p = Path(path)
     # A FIFO or a device would block or never end: only a regular file is read.
     _need(p.is_file(), path, "<file>",
@@ -128,7 +134,10 @@ def load(path: str) -> dict:
                          ) from None
     except (ValueError, RecursionError) as e:  # thousands of digits, NaN, nesting beyond the parser
         raise InputError(path, "<json>", f"must be JSON a report can hold ({str(e)[:80]})") from None
-    return validate(doc, path)
+    doc = validate(doc, path)
+    _need(doc.get("controller", "reference") == controller, path, "controller",
+          f"must be {controller!r}, the controller checked now")
+    return doc
 
 
 # --- comparing ----------------------------------------------------------------------------------

@@ -5,6 +5,13 @@ counterexample with both controllers and the regression corpus with all three in
 SUMO; write ``reports/verification.md`` / ``.json`` and ``reports/corners-paper.md``.
 Exit 0 only if everything about ``reference`` holds and the corpus meets its
 expectations; ``paper``'s counterexamples are findings, not failures (SPEC §6).
+
+``--controller C`` (a controller over the arithmetic interface) checks C instead: C
+proved, C's counterexamples (the proof's, re-checked) replayed with C and ``none``, its
+vacuity witnesses with C, the corpus (``--corpus``) with C, ``reference`` and ``none``,
+written to ``--out`` (default ``mergeproof-out/check/C``, never the committed
+``reports/``).  No corner search of ``paper`` and no float/exact agreement (that
+measures ``reference``'s ``plan()``): they are about this project's controllers.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from pathlib import Path
 from typing import TypeVar
 
 from mergeproof.scenarios.atomic import write_atomic
+from mergeproof.scenarios.errors import InputError
 from mergeproof.scenarios.files import collect
 from mergeproof.strategies.params import DEFAULT
 
@@ -30,6 +38,7 @@ from .crosscheck import cross_checked, shortfalls
 from .prove import prove
 
 CORPUS = Path("scenarios/corpus")
+OWN = "reference"  # the controller this project checks; ``--controller`` names another
 AGREEMENT_STATES = 2_000  # benchmarks/prove.py runs 10^5
 REPORTS = Path("reports")
 T = TypeVar("T")
@@ -58,53 +67,64 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     import libsumo
     import z3
 
+    from .cli import OUT_ROOT
+
     # Bad input is found before any work: a range past the last shape, a baseline that
     # is not a report, a cache that cannot be a directory.
     from .core.domain import shapes
     from .narrow import shape_range
 
+    spec = getattr(args, "controller", None) or OWN
+    own = spec == OWN
+    out = Path(getattr(args, "out", None) or (REPORTS if own else Path(OUT_ROOT) / "check" / spec))
+    corpus_dir = corpus_folder(getattr(args, "corpus", None))
     sel = getattr(args, "shapes", None)
     todo, _, _ = shape_range(sel)  # a range past the last shape is bad input (exit 2)
     base_file = getattr(args, "baseline", None)
-    old = baseline.load(base_file) if base_file else None
+    old = baseline.load(base_file, spec) if base_file else None
     root = cache.open_dir(getattr(args, "cache", None), not getattr(args, "no_cache", False))
     seed = getattr(args, "seed", 0) or 0
     dom = Domain()
     timings: dict[str, float] = {}
-    proofs = cache.Cache.for_code(root, "proof", (f"z3 {z3.get_version_string()}", platform.machine()))
-    sims = cache.Cache.for_code(root, "replay", (f"sumo {_sumo_version(libsumo)}", platform.machine()))
+    proofs = cache.Cache.for_code(root, "proof", (f"z3 {z3.get_version_string()}", platform.machine()),
+                                  [spec])
+    sims = cache.Cache.for_code(root, "replay", (f"sumo {_sumo_version(libsumo)}", platform.machine()),
+                                [spec])
 
     keys = [s.key for s in todo]
-    _say(f"[1/4] proving reference over the domain ({len(todo)} of {len(shapes())} shapes)")
-    (proof, timings["prove_reference_s"]), hit = proofs.get_or_compute(
-        "check.prove", ("reference", keys, dom, DEFAULT), _timed(lambda: prove(
-            "reference", dom, progress=_bar("shapes"), shape_list=todo, cache=proofs)[0]))
+    _say(f"[1/4] proving {spec} over the domain ({len(todo)} of {len(shapes())} shapes)")
+    (proof, timings["prove_reference_s" if own else "prove_s"]), hit = proofs.get_or_compute(
+        "check.prove", (spec, keys, dom, DEFAULT), _timed(lambda: prove(
+            spec, dom, progress=_bar("shapes"), shape_list=todo, cache=proofs)[0]))
     _cached(hit, "the proof")
     if sel:
         proof["domain"]["PARTIAL RUN"] = (f"only shapes {sel[0]}-{sel[1]} of {len(shapes())}: "
                                          + "; ".join(keys))
     cross_checked(args, proof, todo)  # the proof's cross_check key, read by _finish
 
-    _say("[2/4] corner cases of paper")
+    # reference's proof above already searched its every path for violations: its corner
+    # cases are exactly the proof's (re-checked) counterexamples.  Another controller gets
+    # the corner search itself, which also scripts braking-model cases for SUMO.
+    hunted = "paper" if own else spec
+    _say(f"[2/4] corner cases of {hunted}")
 
-    def paper_corners() -> dict:
+    def hunt() -> dict:
         t0 = time.perf_counter()
-        f = corners("paper", 3, seed, dom, progress=_bar("shapes"), shape_list=todo, cache=proofs)
-        return report("paper", f, time.perf_counter() - t0, dom, DEFAULT)
+        f = corners(hunted, 3, seed, dom, progress=_bar("shapes"), shape_list=todo, cache=proofs)
+        return report(hunted, f, time.perf_counter() - t0, dom, DEFAULT)
 
-    (paper, timings["corners_paper_s"]), hit = proofs.get_or_compute(
-        "check.corners", ("paper", 3, seed, keys, dom, DEFAULT), _timed(paper_corners))
+    found: dict[str, dict] = {}
+    (found[hunted], timings[f"corners_{hunted}_s" if own else "corners_s"]), hit = proofs.get_or_compute(
+        "check.corners", (hunted, 3, seed, keys, dom, DEFAULT), _timed(hunt))
     _cached(hit, "the corner search")
-    # The proof above already searched every path of reference for violations: its
-    # corner cases are exactly the proof's (re-checked) counterexamples.
-    found = {"paper": paper, "reference": proof_corners(proof)}
+    if own:
+        found[spec] = proof_corners(proof)
     # Only this run's files are replayed: a file an earlier run left in the folder is not
     # about this run's search.
-    corner_files = [str(p) for c in ("paper", "reference")
-                    for p in sorted(write_scenarios(found[c], REPORTS / "corners" / c))]
+    corner_files = [str(p) for c in found for p in sorted(write_scenarios(found[c], out / "corners" / c))]
     witnesses = {**proof, "obligations": [e for e in proof["obligations"]
                                           if e["id"] == "vacuity" and e["counterexample"]]}
-    wfiles = [str(p) for p in sorted(write_scenarios(witnesses, REPORTS / "witnesses" / "reference"))]
+    wfiles = [str(p) for p in sorted(write_scenarios(witnesses, out / "witnesses" / spec))]
 
     _say("[3/4] replaying counterexamples and the corpus in SUMO")
     replays: dict[str, dict[str, list[dict]]] = {"corners": {}, "corpus": {}, "witnesses": {}}
@@ -112,29 +132,45 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     if corner_files:
         # ``none`` too: a gap violation of reference's replay that no-control traffic also
         # has (IDM between vehicles reference left alone) is not reference's doing.
-        for ctl in ("paper", "reference", "none"):
+        for ctl in ("paper", "reference", "none") if own else (spec, "none"):
             replays["corners"][ctl] = replay_units(sims, corner_files, ctl, f"corners with {ctl}", spent)
-    replays["witnesses"] = {"reference": replay_units(sims, wfiles, "reference", "witnesses", spent)}
-    corpus = collect([str(CORPUS)]) if CORPUS.is_dir() and any(CORPUS.glob("*.json")) else []
-    for ctl in ("reference", "paper", "none"):
+    replays["witnesses"] = {spec: replay_units(sims, wfiles, spec, "witnesses", spent)}
+    corpus = collect([str(corpus_dir)]) if corpus_dir.is_dir() and any(corpus_dir.glob("*.json")) else []
+    for ctl in ("reference", "paper", "none") if own else (spec, "reference", "none"):
         replays["corpus"][ctl] = replay_units(sims, corpus, ctl, f"corpus with {ctl}", spent)
     # The replays' own times, each as first measured (cached ones too): the same inputs
     # give the same report, however much of it the cache held.
     timings["replay_s"] = round(sum(spent), 1)
 
-    _say("[4/4] float against exact decisions, writing reports")
-    (agree, timings["agreement_s"]), hit = proofs.get_or_compute(
-        "check.agreement", (AGREEMENT_STATES, seed),
-        _timed(lambda: measure(AGREEMENT_STATES, seed).describe()))
-    _cached(hit, "the float/exact agreement")
-    return _finish(proof, found, replays, timings, agree, sel, len(todo), len(shapes()), old, base_file)
+    agree = None
+    if own:
+        _say("[4/4] float against exact decisions, writing reports")
+        (agree, timings["agreement_s"]), hit = proofs.get_or_compute(
+            "check.agreement", (AGREEMENT_STATES, seed),
+            _timed(lambda: measure(AGREEMENT_STATES, seed).describe()))
+        _cached(hit, "the float/exact agreement")
+    else:
+        _say(f"[4/4] writing reports to {out}")
+    return _finish(proof, found, replays, timings, agree, sel, len(todo), len(shapes()), old, base_file,
+                   spec, out)
 
 
-def _finish(proof: dict, found: dict, replays: dict, timings: dict, agree: dict, sel: tuple | None,
-            done: int, total: int, old: dict | None, base_file: str | None) -> int:
-    result = assemble(proof, found, replays, timings)
+def corpus_folder(given: str | None) -> Path:
+    """``--corpus``: a directory (bad input otherwise, before any work); default
+    ``scenarios/corpus`` if there is one."""
+    if given is None:
+        return CORPUS
+    if not Path(given).is_dir():
+        raise InputError(given, "--corpus", "must be a directory of scenario files")
+    return Path(given)
+
+
+def _finish(proof: dict, found: dict, replays: dict, timings: dict, agree: dict | None, sel: tuple | None,
+            done: int, total: int, old: dict | None, base_file: str | None, spec: str = OWN,
+            out: Path = REPORTS) -> int:
+    result = assemble(proof, found, replays, timings, spec)
     result["agreement"] = agree
-    if agree["unsafe"] or agree["disagreement_rate"] > 0.001:
+    if agree is not None and (agree["unsafe"] or agree["disagreement_rate"] > 0.001):
         result["verdict"]["shortfalls"].append(
             f"float and exact plan() disagree on {agree['disagree']} of {agree['in_domain']} states "
             f"({agree['unsafe']} in the unsafe direction)")
@@ -145,23 +181,32 @@ def _finish(proof: dict, found: dict, replays: dict, timings: dict, agree: dict,
     if sel:
         result["verdict"]["shortfalls"].insert(0, f"partial run: {done} of {total} shapes proved")
         result["verdict"]["ok"] = False
-    write_atomic(REPORTS / "verification.json", json.dumps(result, indent=2) + "\n")
-    write_atomic(REPORTS / "verification.md", report_md.verification(result))
-    write_atomic(REPORTS / "corners-paper.md", report_md.corners_paper(result))
+    write_atomic(out / "verification.json", json.dumps(result, indent=2) + "\n")
+    write_atomic(out / "verification.md", report_md.verification(result))
+    if "paper" in found:
+        write_atomic(out / "corners-paper.md", report_md.corners_paper(result))
     ok = result["verdict"]["ok"]
     for line in result["verdict"]["shortfalls"]:
         print(f"SHORT: {line}")
     s = proof["summary"]
-    print(f"reference: {s['proved']} proved, {s['counterexample']} counterexample, {s['unknown']} unknown; "
-          f"paper: {len(found['paper']['obligations'])} counterexamples; "
-          f"corpus: {sum(len(v) for v in replays['corpus'].values())} replays; "
-          f"{'OK' if ok else 'FALLS SHORT'} (reports/verification.md)")
+    paper = f"paper: {len(found['paper']['obligations'])} counterexamples; " if "paper" in found else ""
+    print(f"{spec}: {s['proved']} proved, {s['counterexample']} counterexample, {s['unknown']} unknown; "
+          f"{paper}corpus: {sum(len(v) for v in replays['corpus'].values())} replays; "
+          f"{'OK' if ok else 'FALLS SHORT'} ({out / 'verification.md'})")
     if old is not None and base_file is not None:
         # The report written above is this run's; the gate compares it as written.
         changes = baseline.compare(old, json.loads(json.dumps(result)))
         for line in baseline.report(changes, base_file):
             print(line)
-        ok = ok and not any(c.fails for c in changes)
+        if spec == OWN:  # SPEC §6: anything short for reference fails, baseline or not
+            ok = ok and not any(c.fails for c in changes)
+        else:
+            # Another controller's gate is relative: its known flaws (the baseline's own
+            # shortfalls) pass, anything lost or newly short fails.
+            new = [x for x in result["verdict"]["shortfalls"] if x not in old["verdict"]["shortfalls"]]
+            for x in new:
+                print(f"NEW SHORTFALL: {x}")
+            ok = not new and not any(c.fails for c in changes)
     return 0 if ok else 1
 
 
@@ -227,40 +272,44 @@ def _strip(r: dict) -> dict:
     return {k: v for k, v in r.items() if k not in ("expect",)}
 
 
-def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
+def assemble(proof: dict, found: dict, replays: dict, timings: dict, spec: str = OWN) -> dict:
+    """The report's object.  Its verdict keys ``reference_*`` are named for the project's
+    own controller; checking another one they lose the prefix (``no_merge_on_corner_states``)."""
     import libsumo
 
     short: list[str] = []
-    genuine_witnesses(proof, replays["witnesses"]["reference"])
+    pre = "reference_" if spec == OWN else ""
+    genuine_witnesses(proof, replays["witnesses"][spec])
     s = proof["summary"]
     short += [f"lemma {e['id']} ({e['detail']}): {e['status']}" for e in proof.get("lemmas", [])
               if e["status"] != "proved"]
     if s["counterexample"] or s["unknown"]:
-        short.append(f"reference proof: {s['counterexample']} counterexample, {s['unknown']} unknown")
-    if found["reference"]["obligations"]:
-        short.append(f"reference corners: {len(found['reference']['obligations'])} counterexamples")
+        short.append(f"{spec} proof: {s['counterexample']} counterexample, {s['unknown']} unknown")
+    if found[spec]["obligations"]:
+        short.append(f"{spec} corners: {len(found[spec]['obligations'])} counterexamples")
     # On generated states (paper's corners, the vacuity witnesses) reference must be safe;
     # R may still be waiting at the horizon (no_merge: it fell back, or its planned merge
     # lies later) — not unsafe, but counted and reported.
-    generated = replays["corners"].get("reference", []) + replays["witnesses"]["reference"]
+    generated = replays["corners"].get(spec, []) + replays["witnesses"][spec]
     waiting = [r for r in generated if r["verdict"] == "no_merge"]
     baseline = {r["source"]: r for r in replays["corners"].get("none", [])}
     as_none = [r for r in generated if r["verdict"] in ("gap_violation", "collision")
                and also_without_control(r, baseline.get(r["source"]))]
     for r in generated:
         if r["verdict"] != "safe" and r not in waiting and r not in as_none:
-            short.append(f"reference replay of {r['source']}: {r['verdict']}")
+            short.append(f"{spec} replay of {r['source']}: {r['verdict']}")
     for ctl, rs in replays["corpus"].items():
         for r in rs:
             exp = r.get("expect")
             if exp is not None and r["verdict"] != exp:
                 short.append(f"corpus {r['source']} with {ctl}: {r['verdict']}, expected {exp}")
-            if ctl == "reference" and r["verdict"] != "safe":
-                short.append(f"corpus {r['source']} with reference: {r['verdict']}")
+            if ctl == spec and r["verdict"] != "safe" and exp is None:
+                short.append(f"corpus {r['source']} with {spec}: {r['verdict']}")
     decisions = [d for v in replays.values() for rs in v.values() for r in rs for d in r.get("decisions", [])]
     outside = sum(1 for d in decisions if not d["in_domain"])
     return {
         "format": VERIFICATION_FORMAT,
+        "controller": spec,
         "versions": {"z3": proof["z3"], "sumo": _sumo_version(libsumo), "python": platform.python_version()},
         "domain": proof["domain"],
         "proof": proof,
@@ -269,10 +318,10 @@ def assemble(proof: dict, found: dict, replays: dict, timings: dict) -> dict:
                     for k, v in replays.items()},
         "timings": timings,
         "verdict": {"ok": not short, "shortfalls": short,
-                    "reference_no_merge_on_corner_states": sum(
-                        1 for r in replays["corners"].get("reference", []) if r["verdict"] == "no_merge"),
-                    "corner_states": len(replays["corners"].get("reference", [])),
-                    "reference_violations_none_has_too": [r["source"] for r in as_none],
+                    f"{pre}no_merge_on_corner_states": sum(
+                        1 for r in replays["corners"].get(spec, []) if r["verdict"] == "no_merge"),
+                    "corner_states": len(replays["corners"].get(spec, [])),
+                    f"{pre}violations_none_has_too": [r["source"] for r in as_none],
                     # SPEC §3 scope: every decision a replay hands the controller, in the domain?
                     "decisions": len(decisions), "decisions_outside_domain": outside},
     }

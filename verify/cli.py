@@ -172,9 +172,16 @@ def build_parser() -> argparse.ArgumentParser:
         "check",
         help="the main job: prove, hunt corner cases, replay them and the corpus, write reports",
         description="Prove `reference`, hunt corner cases in `paper` and `reference`, replay them and "
-        "the regression corpus in SUMO, write reports/verification.md and .json.",
+        "the regression corpus in SUMO, write reports/verification.md and .json. With --controller: the "
+        "same for that controller (its proof's counterexamples, no search of `paper`).",
     )
     _add_json(p)
+    _add_controller(p, PLANNING_CONTROLLERS)
+    p.add_argument("--out", metavar="DIR",
+                   help="directory of the reports (default: reports/ for reference, "
+                        f"{OUT_ROOT}/check/CONTROLLER for any other)")
+    p.add_argument("--corpus", metavar="DIR",
+                   help="the regression corpus replayed (default: scenarios/corpus)")
     p.add_argument("--seed", type=_seed, default=0, help="seed for every random choice (default: 0)")
     _add_shapes(p, "every report")
     p.add_argument("--baseline", metavar="OLD.json",

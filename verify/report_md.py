@@ -62,6 +62,8 @@ def _replay_index(result: dict, ctl: str) -> dict[str, dict]:
 
 
 def verification(result: dict) -> str:
+    me = result.get("controller", "reference")  # the controller checked
+    pre = "reference_" if me == "reference" else ""
     proof = result["proof"]
     s = proof["summary"]
     v = result["versions"]
@@ -83,7 +85,7 @@ def verification(result: dict) -> str:
         "",
         *[f"- `{k}`: {val}" for k, val in proof["domain"].items()],
         "",
-        f"## `reference`: {s['proved']} proved, {s['counterexample']} counterexample, {s['unknown']} unknown",
+        f"## `{me}`: {s['proved']} proved, {s['counterexample']} counterexample, {s['unknown']} unknown",
         "",
         *_matrix(proof),
         "",
@@ -95,13 +97,14 @@ def verification(result: dict) -> str:
     lines += ["### coverage and vacuity", "", "| obligation | case | status |", "|---|---|---|"]
     lines += [f"| {e['id']} | {' > '.join(e['path']) or 'all'} | {e['status']} |" for e in cov]
     lines += ["", "## Counterexamples and their SUMO replays", ""]
-    for ctl in ("paper", "reference"):
+    for ctl in result["corners"]:
         entries = result["corners"][ctl]["obligations"]
         lines += [f"### `{ctl}`: {len(entries)} counterexamples", ""]
         if not entries:
             continue
-        idx_p, idx_r = _replay_index(result, "paper"), _replay_index(result, "reference")
-        lines += ["| scenario | obligation | path | margin | replay paper | replay reference |",
+        other = "paper" if me == "reference" else "none"
+        idx_p, idx_r = _replay_index(result, other), _replay_index(result, me)
+        lines += [f"| scenario | obligation | path | margin | replay {other} | replay {me} |",
                   "|---|---|---|---|---|---|"]
         for e in entries:
             name = e["counterexample"]["name"]
@@ -109,9 +112,9 @@ def verification(result: dict) -> str:
             lines.append(f"| {name} | {e['id']} | {' > '.join(e['path'])} | {e.get('margin')} | "
                          f"{rp.get('verdict', '—')} | {rr.get('verdict', '—')} |")
         lines.append("")
-    lines += ["## Witness states (vacuity) replayed with `reference`", "",
+    lines += [f"## Witness states (vacuity) replayed with `{me}`", "",
               "| scenario | path in SUMO | verdict | min gap |", "|---|---|---|---|"]
-    for r in result["replays"].get("witnesses", {}).get("reference", []):
+    for r in result["replays"].get("witnesses", {}).get(me, []):
         mg = r.get("min_gap") or {}
         path = " > ".join(r["path"])
         lines.append(f"| {r['scenario']} | {path} | {r['verdict']} | {mg.get('value')} |")
@@ -133,13 +136,14 @@ def verification(result: dict) -> str:
     lines += ["", "## Shortfalls", ""] + ([f"- {x}" for x in result["verdict"]["shortfalls"]] or ["none"])
     v = result["verdict"]
     if "corner_states" in v:
-        lines += ["", f"`reference` replayed on the {v['corner_states']} corner states of `paper`: "
-                  f"{v['reference_no_merge_on_corner_states']} end in `no_merge` (it fell back and R was "
+        whose = "`paper`" if me == "reference" else f"`{me}`"
+        lines += ["", f"`{me}` replayed on the {v['corner_states']} corner states of {whose}: "
+                  f"{v[pre + 'no_merge_on_corner_states']} end in `no_merge` (it fell back and R was "
                   "still waiting at the horizon) — not unsafe, but not a merge either."]
-    if v.get("reference_violations_none_has_too"):
-        lines += ["", "Gap violations and contacts in `reference` replays that the same state also has "
+    if v.get(pre + "violations_none_has_too"):
+        lines += ["", f"Gap violations and contacts in `{me}` replays that the same state also has "
                   "without control (`none`, the same pairs; not counted as shortfalls): "
-                  + ", ".join(f"`{s}`" for s in v["reference_violations_none_has_too"]) + "."]
+                  + ", ".join(f"`{s}`" for s in v[pre + "violations_none_has_too"]) + "."]
     if "decisions" in v:
         lines += ["", f"Decisions the replays handed a controller: {v['decisions']}; outside the domain "
                   f"(`strategies.domain.in_domain`): {v['decisions_outside_domain']} (mostly R waiting at "
