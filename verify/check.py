@@ -35,6 +35,7 @@ from .baseline import VERIFICATION_FORMAT
 from .core.domain import Domain
 from .corners import corners, report, write_scenarios
 from .crosscheck import cross_checked, shortfalls
+from .progress import stage
 from .prove import prove
 
 CORPUS = Path("scenarios/corpus")
@@ -46,21 +47,6 @@ T = TypeVar("T")
 
 def _say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-def _bar(stage: str):  # noqa: ANN202
-    """Progress on stderr: a bar on a terminal, a line every tenth of the stage in a log."""
-    t0 = time.perf_counter()
-
-    def f(i: int, n: int, *_: object) -> None:
-        took = f"{time.perf_counter() - t0:.0f} s"
-        if sys.stderr.isatty():
-            done = "#" * (30 * i // n)
-            print(f"\r  {stage}: [{done:<30}] {i}/{n} {took}", end="" if i < n else "\n",
-                  file=sys.stderr, flush=True)
-        elif i == n or (10 * i) // n != (10 * (i - 1)) // n:
-            _say(f"  {stage}: {i}/{n} ({took})")
-    return f
 
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
@@ -95,7 +81,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     _say(f"[1/4] proving {spec} over the domain ({len(todo)} of {len(shapes())} shapes)")
     (proof, timings["prove_reference_s" if own else "prove_s"]), hit = proofs.get_or_compute(
         "check.prove", (spec, keys, dom, DEFAULT), _timed(lambda: prove(
-            spec, dom, progress=_bar("shapes"), shape_list=todo, cache=proofs)[0]))
+            spec, dom, progress=stage("shapes"), shape_list=todo, cache=proofs)[0]))
     _cached(hit, "the proof")
     if sel:
         proof["domain"]["PARTIAL RUN"] = (f"only shapes {sel[0]}-{sel[1]} of {len(shapes())}: "
@@ -110,7 +96,7 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
 
     def hunt() -> dict:
         t0 = time.perf_counter()
-        f = corners(hunted, 3, seed, dom, progress=_bar("shapes"), shape_list=todo, cache=proofs)
+        f = corners(hunted, 3, seed, dom, progress=stage("shapes"), shape_list=todo, cache=proofs)
         return report(hunted, f, time.perf_counter() - t0, dom, DEFAULT)
 
     found: dict[str, dict] = {}
@@ -225,7 +211,7 @@ def _cached(hit: bool, what: str) -> None:
         _say(f"  {what}: from the cache")
 
 
-def replay_units(sims: cache.Cache, files: list[str], controller: str, stage: str, spent: list[float]
+def replay_units(sims: cache.Cache, files: list[str], controller: str, what: str, spent: list[float]
                  ) -> list[dict]:
     """``replay_files`` with each (file content, controller) a cached unit: only the files
     whose bytes (or whose code, or SUMO) changed are simulated.  Appends each replay's
@@ -240,9 +226,9 @@ def replay_units(sims: cache.Cache, files: list[str], controller: str, stage: st
             got[i] = value
     todo = [i for i in range(len(files)) if i not in got]
     if got:
-        _say(f"  {stage}: {len(got)} of {len(files)} from the cache")
+        _say(f"  {what}: {len(got)} of {len(files)} from the cache")
     if todo:
-        bar, last = _bar(stage), [time.perf_counter()]
+        bar, last = stage(what), [time.perf_counter()]
 
         def each(n: int, total: int, path: str, res: dict) -> None:
             now = time.perf_counter()

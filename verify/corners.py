@@ -278,11 +278,9 @@ def run(args) -> int:  # noqa: ANN001 - argparse namespace
     from .campaign import from_args
     from .cli import OUT_ROOT, print_json
     from .narrow import select as selection
+    from .progress import stage
 
-    def bar(i: int, n: int) -> None:
-        if sys.stderr.isatty():
-            print(f"\r  searching shape {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
-
+    bar = stage("searching shapes")
     # Both checked before the search: a bad --out or an empty --shapes must not cost one.
     out = output_dir(args.out or f"{OUT_ROOT}/corners/{args.controller}")
     sel = selection(args.controller, getattr(args, "shapes", None))

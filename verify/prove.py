@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import multiprocessing as mp
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -346,11 +345,9 @@ def assemble(controller: str, dom: Domain, P: Params, results: list[ShapeResult]
 
 def run(args) -> int:  # noqa: ANN001 - argparse namespace
     from .cli import print_json
+    from .progress import stage
 
-    def bar(i: int, n: int) -> None:
-        if sys.stderr.isatty():
-            print(f"\r  proving shape {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
-
+    bar = stage("proving shapes")
     # Checked before any work: a filter that selects nothing exits 2 (``narrow.select``).
     sel = select(args.controller, getattr(args, "shapes", None), args.case, args.obligation)
     report, _ = prove(args.controller, case=args.case, obligation=args.obligation, progress=bar,
