@@ -10,6 +10,9 @@ from mergeproof.scenarios.errors import InputError
 
 #: A scenario is a few kB; anything this big is not one (and would be read into memory whole).
 MAX_BYTES = 16 * 2**20
+#: Where the verbs write by default what is not this project's committed ``reports/``
+#: (``corners``, ``fuzz``, and ``check`` and ``reproduce`` for another controller).
+OUT_ROOT = Path("mergeproof-out")
 
 
 def _kind(mode: int) -> str:

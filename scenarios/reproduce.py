@@ -30,7 +30,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,15 +38,18 @@ from mergeproof.scenarios.campaign import DEFAULT_WORKERS, campaign
 from mergeproof.scenarios.errors import InputError
 from mergeproof.scenarios.experiment import RunSpec
 from mergeproof.scenarios.experiment import run as run_one
+from mergeproof.scenarios.files import OUT_ROOT
 from mergeproof.scenarios.reproduce_figures import FIG_COMBOS, figures
 from mergeproof.scenarios.reproduce_report import readme
 from mergeproof.scenarios.reproduce_rows import index, row, sensitivity
 from mergeproof.scenarios.reproduce_stats import ci95, improvement
 from mergeproof.scenarios.traffic import MAINLINE_FLOWS, RAMP_FLOWS, TRUCK_SHARE
+from mergeproof.strategies.controllers import REFERENCE
 from mergeproof.strategies.params import DEFAULT
 
 FORMAT = "mergeproof.table2/1"
 FULL_DIR, QUICK_DIR = Path("reports/paper"), Path("reports/paper-quick")
+OWN = REFERENCE.name  # the controller of the committed run; another one writes under OUT_ROOT
 WORKERS = DEFAULT_WORKERS["reproduce"]
 # Table 2 of the paper: mainline delay (s) uncontrolled, preemptive, improvement (%).
 PAPER_TABLE2 = {
@@ -107,11 +110,13 @@ def config(quick: bool, seeds: int | None, share: float = TRUCK_SHARE) -> Config
 # --- running -------------------------------------------------------------------------------
 
 
-def _work(spec: RunSpec) -> dict[str, Any]:
-    return run_one(spec)
+def _work(unit: tuple[RunSpec, str]) -> dict[str, Any]:
+    spec, controller = unit
+    return run_one(spec, controller=controller)
 
 
-def _label(s: RunSpec) -> str:
+def _label(unit: tuple[RunSpec, str]) -> str:
+    s, _ = unit
     return f"run {s.mainline}/{s.ramp} {s.strategy} seed {s.seed} trucks {s.truck_share}"
 
 
@@ -147,12 +152,13 @@ def specs(cfg: Config) -> list[RunSpec]:
 
 
 def execute(todo: list[RunSpec], workers: int = WORKERS, progress: bool = True,
-            scheduler: str | None = None) -> list[dict[str, Any]]:
+            scheduler: str | None = None, controller: str = OWN) -> list[dict[str, Any]]:
     """Every run, one work unit each (``scenarios.campaign``), results in ``todo`` order:
-    a run's seed is in its spec, so no result depends on the worker that ran it."""
+    a run's seed is in its spec, so no result depends on the worker that ran it.
+    ``preemptive`` plans with ``controller`` (an id or ``package.module:attr``)."""
     out: list[dict[str, Any]] = []
     with campaign(min(workers, len(todo)), scheduler) as pool:
-        for i, res in enumerate(pool.map(_work, todo, _label), 1):
+        for i, res in enumerate(pool.map(_work, [(s, controller) for s in todo], _label), 1):
             out.append(res)
             if progress:
                 s = res["spec"]
@@ -171,17 +177,23 @@ def rows(results: list[dict[str, Any]], cfg: Config) -> list[dict[str, Any]]:
     return [row(by, m, r, cfg.seeds, cfg.truck_share, PAPER_TABLE2.get((m, r))) for m, r in cfg.combos]
 
 
-def controller_version() -> dict[str, Any]:
-    """Which controller code produced the numbers: a hash of ``strategies/*.py`` as run
-    (the working tree, which may hold uncommitted edits) and the git commit."""
+def controller_version(controller: str = OWN) -> dict[str, Any]:
+    """Which controller code produced the numbers: its spec, a hash of ``strategies/*.py``
+    as run (the working tree, which may hold uncommitted edits), the git commit, and for a
+    controller by import path the hash of its module file."""
     import hashlib
+    import importlib.util
     import subprocess
 
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
     for f in sorted((root / "strategies").glob("*.py")):
         h.update(f.name.encode() + b"\0" + f.read_bytes())
-    out: dict[str, Any] = {"strategies_sha256": h.hexdigest()[:16]}
+    out: dict[str, Any] = {"spec": controller, "strategies_sha256": h.hexdigest()[:16]}
+    module, sep, _ = controller.partition(":")
+    found = importlib.util.find_spec(module) if sep else None
+    if found is not None and found.origin and Path(found.origin).is_file():
+        out["module_sha256"] = hashlib.sha256(Path(found.origin).read_bytes()).hexdigest()[:16]
     try:
         git = ["git", "-C", str(root)]
         out["git_head"] = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True,
@@ -261,12 +273,15 @@ def ssm_step_ratio(results: list[dict[str, Any]]) -> float | None:
 
 def run(args: Any) -> int:
     share = truck_share(getattr(args, "truck_share", None))
+    controller = getattr(args, "controller", None) or OWN
     cfg = config(bool(getattr(args, "quick", False)), getattr(args, "seeds", None), share)
+    if controller != OWN:  # reports/paper is this project's committed run of reference
+        cfg = replace(cfg, out=OUT_ROOT / "reproduce" / controller / cfg.out.name)
     load0 = round(os.getloadavg()[0], 2)
-    version = controller_version()  # before the workers import strategies/
+    version = controller_version(controller)  # before the workers import strategies/
     t0 = time.perf_counter()
     workers = getattr(args, "workers", None) or WORKERS
-    results = execute(specs(cfg), workers, scheduler=getattr(args, "scheduler", None))
+    results = execute(specs(cfg), workers, scheduler=getattr(args, "scheduler", None), controller=controller)
     wall = time.perf_counter() - t0
     doc = table(results, cfg)
     doc["controller"] = version

@@ -13,6 +13,7 @@ from mergeproof.scenarios import reproduce
 from mergeproof.scenarios.errors import InputError
 from mergeproof.scenarios.experiment import (
     SHIELD_REASONS,
+    RunSpec,
     crossing,
     free_flow_time,
     mean_delay,
@@ -286,3 +287,19 @@ def test_quick_new_fields(quick: tuple[int, dict[str, Any], Path]) -> None:
         assert title in text
     lo = min(p["preemptive"] for p in doc["paper"]["mainline_delay"])
     assert f"({lo:.2f}–" in text  # the paper's preemptive delays set against the floor
+
+
+@pytest.mark.sumo
+def test_another_controller_plans_in_the_worker_processes(monkeypatch: pytest.MonkeyPatch) -> None:
+    # ``reproduce --controller``: the spec string travels with each unit to the workers,
+    # which resolve it there; the table names it and the module's hash.
+    gm = "examples.gap_merger:CONTROLLER"
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1]))
+    todo = [RunSpec(1000, 300, "preemptive", seed, 30.0, 60.0) for seed in (1, 2)]
+    out = reproduce.execute(todo, workers=2, progress=False, controller=gm)
+    assert [r["spec"]["seed"] for r in out] == [1, 2]
+    assert sum(r["control"]["merged_paths"].get("take_gap", 0) for r in out) > 0
+    assert all("lc.direct" not in r["control"]["merged_paths"] for r in out)  # not reference's cases
+    version = reproduce.controller_version(gm)
+    assert version["spec"] == gm and len(version["module_sha256"]) == 16
+    assert "module_sha256" not in reproduce.controller_version()

@@ -27,6 +27,7 @@ from typing import TypeVar
 from mergeproof.scenarios.atomic import write_atomic
 from mergeproof.scenarios.errors import InputError
 from mergeproof.scenarios.files import collect
+from mergeproof.strategies.controllers import REFERENCE
 from mergeproof.strategies.params import DEFAULT
 
 from . import baseline, cache, report_md
@@ -39,7 +40,7 @@ from .progress import stage
 from .prove import prove
 
 CORPUS = Path("scenarios/corpus")
-OWN = "reference"  # the controller this project checks; ``--controller`` names another
+OWN = REFERENCE.name  # the controller this project checks; ``--controller`` names another
 AGREEMENT_STATES = 2_000  # benchmarks/prove.py runs 10^5
 REPORTS = Path("reports")
 T = TypeVar("T")

@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, TextIO
 
 from mergeproof.scenarios.errors import InputError
+from mergeproof.scenarios.files import OUT_ROOT as FILES_OUT_ROOT
 from mergeproof.strategies.cases import CASE_IDS
 from mergeproof.strategies.controllers import CONTROLLERS as PLANNERS
 
@@ -29,7 +30,7 @@ CONTROLLERS = (*PLANNERS, "none")
 CASES = CASE_IDS
 #: Where ``corners`` and ``fuzz`` write by default: not ``reports/``, whose committed files
 #: only ``check`` regenerates.
-OUT_ROOT = "mergeproof-out"
+OUT_ROOT = str(FILES_OUT_ROOT)
 MAX_PER_KEY = 3  # corners: counterexamples per (obligation, path, traffic model)
 FUZZ_EXAMPLES = 300  # fuzz: Hypothesis examples per round
 
@@ -269,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Checked by the verb (scenarios.reproduce.truck_share): one line naming the option and its rule.
     p.add_argument("--truck-share", metavar="F", default=None,
                    help="share of trucks (CAT) in the demand, in [0, 0.5] (default: 0.2)")
+    _add_controller(p, PLANNING_CONTROLLERS)
     _add_json(p)
     _add_workers(p, "reproduce")
     p.set_defaults(handler=_dispatch("mergeproof.scenarios.reproduce"))
