@@ -194,9 +194,13 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
         # The interval containment is order reasoning over the same terms: first without
         # any definitions at all (fewer hypotheses, so its unsat is as final).
         # Room_ρ's quadratics carry squared speeds: its closed form gets more budget.
+        # Short tries of both slices before long ones: nlsat either refutes these at once
+        # or runs to its limit, and which slice it refutes at once varies (measured over 8
+        # shapes: 20% less solver work than a long try of the first slice first).
         k = 4 if room else 1
-        tries = ([([], 500, False)] if bare else []) + [(g, 500, True),
-                                                        (sl.case_guards() + g, 1_000 * k, True)]
+        cg = sl.case_guards() + g
+        tries = ([([], 500, False)] if bare else []) + [(g, 100, True), (cg, 100 * k, True),
+                                                        (g, 500, True), (cg, 1_000 * k, True)]
         if not any(facts.refute(checker, (sl.axioms_for(core + gs) if ax else []) + gs + sar.axioms, goal,
                                 ms=ms) == "unsat" for gs, ms, ax in tries):
             return "unknown", None
