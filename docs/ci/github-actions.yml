@@ -54,6 +54,10 @@ jobs:
           restore-keys: |
             mergeproof-${{ runner.os }}-py3.11-
 
+      # For your own controller, name it and its corpus, and keep its reports where the
+      # baseline is committed (its gate is relative: the baseline's known shortfalls pass):
+      #   mergeproof check --controller my_merger.ctl:CONTROLLER --corpus corpus \
+      #     --out reports --baseline reports/verification.json
       - name: Check against the baseline
         run: |
           if [ -f reports/verification.json ]; then
