@@ -12,13 +12,17 @@ order, and nothing a unit computes may depend on its worker (the callers choose 
 whose results do not depend on how the work is split).  A unit's ``InputError`` reaches
 the caller as itself (the CLI's one line, exit 2); a worker that dies is reported as one
 ``InputError`` naming the unit; an interrupt cancels what has not started and ends the
-worker processes, so that nothing waits for them.
+worker processes, so that nothing waits for them; and a worker whose parent was killed
+(a signal runs no cleanup) exits on its own (``exit_with_parent``) instead of computing
+on for nobody.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
@@ -37,6 +41,21 @@ _ONE_AT_A_TIME = threading.Lock()
 CONNECT_S = 10  # how long to wait for a Dask scheduler to answer
 #: Worker processes of each verb without ``--workers``: what each did before the flag.
 DEFAULT_WORKERS = {"replay": 1, "fuzz": 1, "corners": 2, "reproduce": 2, "prove": 2, "check": 2}
+
+
+PARENT_POLL_S = 1.0  # how often a worker looks whether its parent is still there
+
+
+def exit_with_parent(parent: int) -> None:
+    """Initializer of a worker process: it exits once ``parent`` is no longer its parent
+    (killed, the worker re-parented).  A watcher thread, since a unit may sit in z3 or
+    libsumo for minutes."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)  # nobody reads the results: no cleanup to run
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def run_unit(fn: Callable[[T], R], item: T) -> R:
@@ -117,7 +136,8 @@ def campaign(workers: int = 1, scheduler: str | None = None) -> Iterator[Campaig
     if workers <= 1:
         yield Campaign()
         return
-    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=exit_with_parent,
+                               initargs=(os.getpid(),))
     try:
         yield Campaign(pool, workers)
     except BaseException:

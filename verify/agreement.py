@@ -9,10 +9,12 @@ unsafe direction when floats adopt a cooperative plan that the exact run does no
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import random
 from dataclasses import dataclass
 from fractions import Fraction as F
 
+from mergeproof.scenarios.campaign import exit_with_parent
 from mergeproof.strategies.arith import FLOAT, ExactArith, Undecided, Undefined
 from mergeproof.strategies.controllers import plan
 from mergeproof.strategies.domain import Domain, in_domain
@@ -96,7 +98,7 @@ def measure(n: int, seed: int = 0, workers: int = 2, P: Params = DEFAULT) -> Tal
     jobs = [(seed * 10**6 + k, min(500, n - k * 500), P) for k in range((n + 499) // 500)]
     total = Tally()
     if workers > 1 and len(jobs) > 1:
-        with mp.get_context("spawn").Pool(workers) as pool:
+        with mp.get_context("spawn").Pool(workers, exit_with_parent, (os.getpid(),)) as pool:
             for t in pool.imap(compare, jobs):
                 total.add(t)
     else:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from fractions import Fraction
 
 import z3
+from mergeproof.scenarios.campaign import exit_with_parent
 from mergeproof.scenarios.errors import InputError
 from mergeproof.strategies.cases import CASE_IDS
 from mergeproof.strategies.controllers import Controller, as_controller, decide_or_fallback
@@ -204,7 +206,7 @@ def prove(controller: str | Controller = "reference", dom: Domain | None = None,
     t0 = time.perf_counter()
     results: list[ShapeResult] = []
     if workers > 1:
-        with mp.get_context("spawn").Pool(workers) as pool:
+        with mp.get_context("spawn").Pool(workers, exit_with_parent, (os.getpid(),)) as pool:
             for i, r in enumerate(pool.imap(unit, jobs)):
                 results.append(r)
                 if progress:
