@@ -79,8 +79,16 @@ def test_a_bad_file_with_workers_is_one_line_exit_2(tmp_path: Path,
 
 
 @pytest.mark.sumo
-def test_an_interrupt_ends_a_run_with_workers_at_once() -> None:
-    files = [str(p) for p in sorted(CORPUS.rglob("*.json"))] * 30  # minutes of work
+def test_an_interrupt_ends_a_run_with_workers_at_once(tmp_path: Path) -> None:
+    # Minutes of work: 30 copies under distinct paths (the same path twice is one replay,
+    # and 26 replays can end before the signal lands).
+    files = []
+    for k in range(30):
+        (tmp_path / str(k)).mkdir()
+        for p in sorted(CORPUS.rglob("*.json")):
+            dst = tmp_path / str(k) / f"{p.parent.name}-{p.name}"
+            dst.write_bytes(p.read_bytes())
+            files.append(str(dst))
     proc = subprocess.Popen([sys.executable, "-m", "mergeproof", "replay", *files, "--workers", "2"],
                             cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None

@@ -298,7 +298,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("mergeproof: interrupted", file=sys.stderr)
-        return 130
+        sys.stdout.flush()
+        sys.stderr.flush()
+        # Not a return: after its workers were terminated, the exit-time join of a process
+        # pool's manager thread (concurrent.futures, Python 3.11) can block for good, and
+        # nothing needs cleaning up (every output file is written atomically).
+        os._exit(130)
 
 
 if __name__ == "__main__":
