@@ -7,7 +7,8 @@ Exit 0 only if everything about ``reference`` holds and the corpus meets its
 expectations; ``paper``'s counterexamples are findings, not failures (SPEC §6).
 
 ``--controller C`` (a controller over the arithmetic interface) checks C instead: C
-proved, C's counterexamples (the proof's, re-checked) replayed with C and ``none``, its
+proved, C's corner cases (its own ``corners`` search, re-checked exactly, with braking-model
+scripts) replayed with C and ``none``, its
 vacuity witnesses with C, the corpus (``--corpus``) with C, ``reference`` and ``none``,
 written to ``--out`` (default ``mergeproof-out/check/C``, never the committed
 ``reports/``).  No corner search of ``paper`` and no float/exact agreement (that
