@@ -126,6 +126,14 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
         else:
             t_m, v_m, x_m = t_r + ar.div(L - x_r, v_star, "accept"), v_star, L
     x.require(ar.le(L, x_m), "R's body on the acceleration lane at the merge")
+    # A necessary part of the pair checks below, in a few operations: at t_merge both
+    # neighbours at S_safe (the checks ask S_safe + plan_margin / 2 on an interval that
+    # starts there), so the gaps out of R's reach are refused without the closed form.
+    S = x.c(P.S_safe)
+    if lead is not None:
+        x.require(ar.le(S + x.length(lead) + x_m, lead.x + lead.v * t_m), "leader ahead at the merge")
+    if follow is not None:
+        x.require(ar.le(S + L + follow.x + follow.v * t_m, x_m), "follower behind at the merge")
     traj = Trajectory(R0.x, R0.v, (*pre, (t_s, a), (t_r, zero)))
     plan = Plan(x.controller, tuple(x.path), True, (planned(R0, "ramp", traj, t_m, "outer"),),
                 merge_time=t_m, merge_x=x_m, order={"ramp": (R0.id,), "outer": (R0.id,)}, v_merge=v_m)

@@ -141,6 +141,58 @@ class FloatArith(_Concrete):
         return a <= b
 
 
+class Leaf(float):
+    """A float that is exactly a known rational: an input or a constant of
+    ``MarginArith`` (``exact``); arithmetic on it gives plain floats."""
+
+    __slots__ = ("exact",)
+
+    def __new__(cls, exact: Fraction) -> Leaf:
+        self = super().__new__(cls, float(exact))
+        self.exact = exact
+        return self
+
+
+class MarginArith(FloatArith):
+    """Floats that decide a comparison only where rounding cannot.  Two ``Leaf``s (inputs
+    and constants, ``num`` / ``leaf``) compare exactly.  Otherwise ``a <= b`` (and
+    ``a < b``) is True when b − a > tol, False when a − b > tol, else ``Undecided``, with
+    tol = 1e-6 + 1e-9 (|a| + |b|).  Sound for conditions built from their inputs by a few
+    ``+ − ×`` whose intermediates stay below 1e5 in magnitude (the domain's: SI positions
+    and speeds, squares of speeds, decel × distance): each is then within
+    10 · 1e5 · 2^-52 < 3e-10 of its exact value, so a decided comparison is the exact
+    one.  A caller falls back to ``ExactArith`` on ``Undecided`` (a computed value
+    within a micrometre of a boundary): the same verdict at a fraction of the cost."""
+
+    MAX_INPUT = 1e4  # |x|, |v| of the inputs the bound above is stated for
+
+    def num(self, x: int | Fraction | str) -> Leaf:
+        return Leaf(Fraction(x))
+
+    def leaf(self, x: float) -> Leaf:
+        """An input float, exactly."""
+        return Leaf(Fraction(x))
+
+    def le(self, a: float, b: float) -> bool:
+        if isinstance(a, Leaf) and isinstance(b, Leaf):
+            return a.exact <= b.exact
+        return self.margin(a, b)
+
+    def lt(self, a: float, b: float) -> bool:
+        if isinstance(a, Leaf) and isinstance(b, Leaf):
+            return a.exact < b.exact
+        return self.margin(a, b)  # outside the margin the strict and the weak one agree
+
+    @staticmethod
+    def margin(a: float, b: float) -> bool:
+        d, tol = b - a, 1e-6 + 1e-9 * (abs(a) + abs(b))
+        if d > tol:
+            return True
+        if d < -tol:
+            return False
+        raise Undecided("within the rounding margin")
+
+
 @dataclass(frozen=True)
 class Interval:
     """A closed interval [lo, hi] of rationals enclosing one exact real value.
@@ -280,3 +332,4 @@ def to_float(x: Num) -> float:
 
 
 FLOAT = FloatArith()
+MARGIN = MarginArith()

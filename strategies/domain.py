@@ -7,10 +7,11 @@ truth values over ``ExactArith``), so the proofs, the exact re-check and the rep
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from fractions import Fraction as F
 
-from .arith import Arith, Bool, ExactArith, Num, Undecided
+from .arith import MARGIN, Arith, Bool, ExactArith, MarginArith, Num, Undecided
 from .params import DEFAULT, Params
 from .safety import recoverable
 from .state import MergeState, Neighbourhood, Vehicle, gaps, neighbourhood
@@ -146,24 +147,30 @@ def exact(ar: ExactArith, v: Vehicle) -> Vehicle:
     return Vehicle(v.id, v.vtype, v.lane, ar.num(F(v.x)), ar.num(F(v.v)))
 
 
+def floats(v: Vehicle) -> Vehicle | None:
+    """``v`` over floats for ``MARGIN``, or None if beyond the range its bound is for."""
+    x, s = float(v.x), float(v.v)
+    if abs(x) > MarginArith.MAX_INPUT or abs(s) > MarginArith.MAX_INPUT:
+        return None
+    return Vehicle(v.id, v.vtype, v.lane, MARGIN.leaf(x), MARGIN.leaf(s))
+
+
 def ramp_in_domain(R: Vehicle, P: Params = DEFAULT, dom: Domain | None = None) -> bool:
     """R's part of ``in_domain``: its ranges, its speed in [0, v_max]."""
-    ar = ExactArith()
-    Rx = exact(ar, R)
-    try:
+    def inside(ar: Arith, Rx: Vehicle) -> bool:
         return all(ramp_conditions(ar, Rx, dom or Domain(), P)) and \
             ar.le(ar.num(0), Rx.v) and ar.le(Rx.v, ar.num(P.v_max))
-    except (Undecided, ArithmeticError):
-        return False
+
+    return decided(inside, (R,))
 
 
 def mainline_in_domain(state: MergeState, P: Params = DEFAULT, dom: Domain | None = None) -> bool:
     """The mainline's part of ``in_domain`` (``state.R`` is not read)."""
     dom = dom or Domain()
-    ar = ExactArith()
-    outer, inner = tuple(exact(ar, v) for v in state.outer), tuple(exact(ar, v) for v in state.inner)
-    st = MergeState(Vehicle("", "CAV", "ramp", ar.num(0), ar.num(0)), outer, inner, state.fixed)
-    try:
+
+    def inside(ar: Arith, *vs: Vehicle) -> bool:
+        outer, inner = vs[:len(state.outer)], vs[len(state.outer):]
+        st = MergeState(Vehicle("", "CAV", "ramp", ar.num(0), ar.num(0)), outer, inner, state.fixed)
         if not all(state_conditions(ar, st, P)):
             return False
         # Every outer vehicle is a candidate (``candidates`` only orders them), and a gap's
@@ -171,5 +178,23 @@ def mainline_in_domain(state: MergeState, P: Params = DEFAULT, dom: Domain | Non
         tried = [neighbourhood(st, p) for p in st.outer if p.id not in st.fixed]
         tried += [nb for nb in gaps(st) if not nb.match]
         return all(all(main_conditions(ar, nb, dom, P)) for nb in tried)
+
+    return decided(inside, (*state.outer, *state.inner))
+
+
+def decided(inside: Callable[..., bool], vs: tuple[Vehicle, ...]) -> bool:
+    """``inside(ar, *vs)`` exactly, on the rationals of the vehicles' floats: over
+    ``MARGIN`` first (decisive unless a condition is within a micrometre of its
+    boundary), over ``ExactArith`` where it is not; a condition exact arithmetic cannot
+    decide either (or an undefined one) is outside."""
+    fs = [floats(v) for v in vs]
+    if all(f is not None for f in fs):
+        try:
+            return inside(MARGIN, *fs)
+        except ArithmeticError:  # Undecided, or Undefined: exact arithmetic says
+            pass
+    ar = ExactArith()
+    try:
+        return inside(ar, *(exact(ar, v) for v in vs))
     except (Undecided, ArithmeticError):
         return False

@@ -6,6 +6,7 @@ float evaluation, exact re-checks and z3 terms without rounding.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, fields, replace
 from fractions import Fraction as F
 
@@ -69,6 +70,21 @@ class Params:
     fallback_decel: F = F(1)
     fallback_stop: F = F(10)
     types: dict[str, VehicleType] = field(default_factory=lambda: dict(TYPES))
+
+    def __hash__(self) -> int:
+        """A value (frozen, compared field by field), so derived constants can be memoised
+        on it (``shield.spacing_line``)."""
+        return self.value_hash
+
+    @functools.cached_property
+    def value_hash(self) -> int:
+        # Hashing two dozen Fractions costs ~0.1 ms: once per instance.
+        return hash(tuple(tuple(sorted(self.types.items())) if f.name == "types" else getattr(self, f.name)
+                          for f in fields(self)))
+
+    def __getstate__(self) -> dict:
+        # The cached hash covers str hashes, which differ from process to process.
+        return {k: v for k, v in self.__dict__.items() if k != "value_hash"}
 
     def L_safe(self, vtype: VehicleType) -> F:
         """Eq (2): minimum merge gap for a target of length L_v."""

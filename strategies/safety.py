@@ -85,26 +85,27 @@ def lane_pairs(plan: Plan) -> list[tuple[str, str, str]]:
             for i in range(len(ids)) for j in range(i + 1, len(ids))]
 
 
-def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
-    """Named conditions; ``reference`` commits to ``plan`` only if all hold."""
+def conditions(ar: Arith, P: Params, plan: Plan) -> Iterator[tuple[str, Bool]]:
+    """Named conditions; ``reference`` commits to ``plan`` only if all hold.  Lazily,
+    cheapest first (the pair checks last): a concrete caller that stops at the first
+    failure, as ``case_logic`` does, builds nothing after it."""
     zero, v_max = ar.num(0), ar.num(P.v_max)
-    out: list[tuple[str, Bool]] = []
     for vp in plan.vehicles:
         vt = P.types[vp.vtype]
         acc = [ar.and_(ar.le(ar.num(-vt.decel), a), ar.le(a, ar.num(vt.accel))) for _, a in vp.traj.segments]
-        out.append((f"actuation:{vp.id}", ar.and_(*acc)))
+        yield f"actuation:{vp.id}", ar.and_(*acc)
         speeds = [pc.v for pc in vp.traj.pieces(ar)]
-        out.append((f"speed:{vp.id}", ar.and_(*[ar.and_(ar.le(zero, v), ar.le(v, v_max)) for v in speeds])))
+        yield f"speed:{vp.id}", ar.and_(*[ar.and_(ar.le(zero, v), ar.le(v, v_max)) for v in speeds])
     if plan.merge_time is not None:
         vm, xm = plan.v_merge, plan.merge_x
         R = plan.vehicle(plan.order["ramp"][0])
         waived = floor_waived(ar, P, R.vtype, R.traj.x0, R.traj.v0)
-        out.append(("speed.merge", ar.and_(ar.or_(ar.le(ar.num(P.v_min), vm), waived), ar.le(vm, v_max))))
+        yield "speed.merge", ar.and_(ar.or_(ar.le(ar.num(P.v_min), vm), waived), ar.le(vm, v_max))
         # Ref-14: if the shield refuses R's entry at the last step (traffic outside the plan
         # did not behave as predicted), R must still be able to stop before L_b.
         b = P.types[R.vtype].decel
         stop = xm + vm * ar.num(P.step) + vm * vm * ar.num(1 / (2 * b))
-        out.append(("lane.end", ar.and_(ar.le(zero, xm), ar.le(stop, ar.num(P.L_b)))))
+        yield "lane.end", ar.and_(ar.le(zero, xm), ar.le(stop, ar.num(P.L_b)))
     # Between planned vehicles gaps are checked for every t >= 0 under the plan's final
     # speeds, not only until the hand-over (t_merge + plan_hold): so no planned follower is
     # closing in on its leader when its own driving takes over.  Final speeds the plan
@@ -115,9 +116,8 @@ def conditions(ar: Arith, P: Params, plan: Plan) -> list[tuple[str, Bool]]:
     # predicted and, by the ``shield`` proof, keeps S_safe whatever it does instead.
     for lane, lead, follow in lane_pairs(plan):
         lv, fv = plan.vehicle(lead), plan.vehicle(follow)
-        out.append((f"gap:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane, None)))
-        out.append((f"room:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane, None, room=True)))
-    return out
+        yield f"gap:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane, None)
+        yield f"room:{lane}:{follow}->{lead}", pair_holds(ar, P, plan, lv, fv, lane, None, room=True)
 
 
 def pair_interval(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str,
@@ -237,3 +237,8 @@ def plan_ok(ar: Arith, P: Params, plan: Plan) -> Bool:
 def failing(ar: Arith, P: Params, plan: Plan) -> list[str]:
     """Names of the conditions a concrete plan breaks (diagnostics)."""
     return [name for name, c in conditions(ar, P, plan) if not c]
+
+
+def first_failing(ar: Arith, P: Params, plan: Plan) -> str | None:
+    """The first of them, or None; builds nothing after it (``conditions`` is lazy)."""
+    return next((name for name, c in conditions(ar, P, plan) if not c), None)

@@ -79,6 +79,7 @@ show that the z3 proof refutes them; ``SOUND`` is the shield.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -120,9 +121,14 @@ def b_prime(P: Params, f_type: str, l_type: str, rule: Rule = SOUND) -> Fraction
 def excess(ar: Arith, P: Params, f_type: str, l_type: str, v_f: Num, v_l: Num,
            rule: Rule = SOUND) -> Num:
     """v_f²/(2b') − v_l²/(2b_l): how much farther f needs to stop than l (may be < 0)."""
-    c_f = ar.num(1 / (2 * b_prime(P, f_type, l_type, rule)))
-    c_l = ar.num(1 / (2 * P.types[l_type].decel))
-    return v_f * v_f * c_f - v_l * v_l * c_l
+    c_f, c_l = stop_coeffs(P, f_type, l_type, rule)
+    return v_f * v_f * ar.num(c_f) - v_l * v_l * ar.num(c_l)
+
+
+@functools.lru_cache(maxsize=256)
+def stop_coeffs(P: Params, f_type: str, l_type: str, rule: Rule = SOUND) -> tuple[Fraction, Fraction]:
+    """(1/(2b'), 1/(2b_l)) of ``excess``, exactly; once per parameter set."""
+    return 1 / (2 * b_prime(P, f_type, l_type, rule)), 1 / (2 * P.types[l_type].decel)
 
 
 def inv(ar: Arith, P: Params, f_type: str, l_type: str, g: Num, v_f: Num, v_l: Num,
@@ -232,8 +238,7 @@ def room_coeffs(ar: Arith, P: Params, lead: Piece, follow: Piece, L_l: Num, lo: 
     g(t) − s − D_ρ(v_f(t), v_l(t); a), each as (c0, c1, c2)."""
     s = ar.num(P.S_safe) if s is None else s
     rho = ar.num(P.step)
-    c_f = ar.num(1 / (2 * b_prime(P, f_type, l_type, rule)))
-    c_l = ar.num(1 / (2 * P.types[l_type].decel))
+    c_f, c_l = (ar.num(c) for c in stop_coeffs(P, f_type, l_type, rule))
     # The gap's coefficients, as in kinematics.gap_ge.
     g0 = lead.position(ar, lo) - L_l - follow.position(ar, lo) - s
     g1 = lead.speed(ar, lo) - follow.speed(ar, lo)
@@ -290,9 +295,17 @@ def room_spacing(ar: Arith, P: Params, f_type: str, l_type: str, v: Num) -> Num:
     chord D̂ over [0, v_max] bounds it from above and is > 0; it is D itself wherever
     c_f = c_l (every type pair but a CAT behind a CAV).  Linear in v, so the case formulas
     stay of the paper's degree."""
+    c0, c1 = spacing_line(P, f_type, l_type)
+    return ar.num(c0) + ar.num(c1) * v
+
+
+@functools.lru_cache(maxsize=256)
+def spacing_line(P: Params, f_type: str, l_type: str) -> tuple[Fraction, Fraction]:
+    """(S_safe + D(0), (D(v_max) − D(0)) / v_max): ``room_spacing``'s line, exactly (a
+    function of the parameters alone, so computed once per parameter set)."""
     ex = ExactArith()
     d0, d1 = (room_distance(ex, P, f_type, l_type, ex.num(u), ex.num(u)).lo for u in (0, P.v_max))
-    return ar.num(P.S_safe + d0) + ar.num((d1 - d0) / P.v_max) * v
+    return P.S_safe + d0, (d1 - d0) / P.v_max
 
 
 def step_state(ar: Arith, P: Params, x: Num, v: Num, a: Num, t: Num) -> tuple[Num, Num]:

@@ -86,19 +86,19 @@ def _nocheck(name: str, edit: Edit, shapes: tuple[int, ...], what: str, expect: 
 
 CONTROLLER: tuple[Mutant, ...] = (
     # ---- the reference's own plan check (safety.py, controllers.decide) ----------------
-    Mutant("safety.drop_actuation", (_e(S_, "conditions", "drop", old="out.append((f'actuation:"),),
+    Mutant("safety.drop_actuation", (_e(S_, "conditions", "drop", old="yield (f'actuation:"),),
            (1,), "plan check forgets actuation", "actuation"),
-    Mutant("safety.drop_speed", (_e(S_, "conditions", "drop", old="out.append((f'speed:"),),
+    Mutant("safety.drop_speed", (_e(S_, "conditions", "drop", old="yield (f'speed:"),),
            (1,), "plan check forgets planned speeds", "speed"),
-    Mutant("safety.drop_speed_merge", (_e(S_, "conditions", "drop", old="out.append(('speed.merge'"),),
+    Mutant("safety.drop_speed_merge", (_e(S_, "conditions", "drop", old="yield ('speed.merge'"),),
            (0, 1), "plan check forgets v_merge in [v_min, v_max]",
            equivalent="on ramp-adjust paths v_merge = v_p lies in [v_min, v_max] by the domain; on the "
                       "lane-change paths R merges at a speed the formulas bound"),
-    Mutant("safety.drop_lane_end", (_e(S_, "conditions", "drop", old="out.append(('lane.end'"),),
+    Mutant("safety.drop_lane_end", (_e(S_, "conditions", "drop", old="yield ('lane.end'"),),
            (0,), "plan check forgets the end of the acceleration lane", "lane.end"),
     # Both appends: Room_ρ implies the gap, so dropping the gap check alone is equivalent.
-    Mutant("safety.drop_gaps", (_e(S_, "conditions", "drop", old="out.append((f'gap:"),
-                                _e(S_, "conditions", "drop", old="out.append((f'room:")),
+    Mutant("safety.drop_gaps", (_e(S_, "conditions", "drop", old="yield (f'gap:"),
+                                _e(S_, "conditions", "drop", old="yield (f'room:")),
            (45,), "plan check forgets every gap and its room", "gap.continuous: a held p closes on p-1"),
     Mutant("safety.gap_length_follower",
            (_e(S_, "pair_holds", "sub", old="ar.num(P.types[lv.vtype].length)",

@@ -29,7 +29,7 @@ from mergeproof.strategies.controllers import fallback_of
 from mergeproof.strategies.domain import mainline_in_domain, ramp_in_domain
 from mergeproof.strategies.kinematics import Trajectory
 from mergeproof.strategies.plan import LANES, Plan, VehiclePlan
-from mergeproof.strategies.safety import failing
+from mergeproof.strategies.safety import first_failing
 from mergeproof.strategies.state import (
     Committed,
     MergeState,
@@ -66,12 +66,12 @@ def why_not(ctl: Preemptive, nb: Neighbourhood) -> str:
         return "no plan adopted"
     x = Ctx(FLOAT, ctl.P, "reference", True)
     try:
-        bad = failing(FLOAT, ctl.P, plan_for(x, nb))
+        bad = first_failing(FLOAT, ctl.P, plan_for(x, nb))
     except Infeasible as e:
         return "/".join(x.path) + ": " + str(e)
     except Undefined as e:
         return "/".join(x.path) + ": undefined " + str(e)
-    return "/".join(x.path) + ": " + (roles(bad[0], nb) if bad else "traffic or the shield's gates")
+    return "/".join(x.path) + ": " + (roles(bad, nb) if bad else "traffic or the shield's gates")
 
 
 def roles(name: str, nb: Neighbourhood) -> str:
