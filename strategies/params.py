@@ -64,7 +64,10 @@ class Params:
     speed_order: F = F(1, 10**6)
     # How long after t_merge a plan keeps its vehicles; then they return to their own
     # driving (IDM).  The proofs' post-merge horizon (``verify.core.domain.Domain``).
-    plan_hold: F = F(30)
+    # Traffic outside a plan is checked at constant speed until then: over 30 s a follower
+    # 1 m/s faster than R's final speed eats 30 m of a gap no IDM driver would let close,
+    # and the ramp starved (DEVIATIONS Ref-11).
+    plan_hold: F = F(10)
     # ``fallback``: R brakes at this comfortable rate to rest ``fallback_stop`` m before the
     # last point from which gap.accept can start from rest (``strategies.accept.wait_at``).
     fallback_decel: F = F(1)

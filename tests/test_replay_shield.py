@@ -167,18 +167,18 @@ def test_handback_outside_inv_waits_for_inv(rp: Replayer) -> None:
 
 
 def test_plan_end_waits_for_inv_after_a_cut_in(rp: Replayer) -> None:
-    """The plan's end (t_merge + plan_hold = 31 s) is a hand-back too.  A CAV in no plan
+    """The plan's end (t_merge + plan_hold = 11 s) is a hand-back too.  A CAV in no plan
     changes (scripted, SPEC §4, held at 20 m/s till then) from the inner lane 4 m in front of
-    the planned CAT in the step that ends at 30.9 s, the last one the plan commands: read at
-    30.9 s, where the plan hands the CAT back, it is outside Inv, so it is not let go but
+    the planned CAT in the step that ends at 10.9 s, the last one the plan commands: read at
+    10.9 s, where the plan hands the CAT back, it is outside Inv, so it is not let go but
     held (``hold``), braking, until Inv holds."""
-    script = [{"t": 0.0, "accel": 0.0, "for": 30.9}, {"t": 30.9, "lane": "outer"}]
+    script = [{"t": 0.0, "accel": 0.0, "for": 10.9}, {"t": 10.9, "lane": "outer"}]
     u = veh("u", "inner", -981.0, 20.0, actions=script)
-    scn = scenario([FAR_R, veh("c", "outer", -990.0, 20.0, "CAT"), u], horizon=34.0)
+    scn = scenario([FAR_R, veh("c", "outer", -990.0, 20.0, "CAT"), u], horizon=14.0)
     res, tr = run(rp, scn, plan_of(hold_speed("c", "CAT", "outer", -990.0, 20.0), merge_time=1.0))
-    k = 309
+    k = 109
     assert tr.steps[k]["u"][0] == "outer" and tr.steps[k - 1]["u"][0] == "inner"
-    assert res["shield"] == [{"t": 30.9, "vehicle": "c", "reason": "hold"}]
+    assert res["shield"] == [{"t": 10.9, "vehicle": "c", "reason": "hold"}]
     ok = [inv(FLOAT, P, "CAT", "CAV", *tr.pair(j, "c", "u")) for j in range(k, len(tr.steps))]
     n = ok.index(True)
     assert n >= 1

@@ -23,7 +23,7 @@ paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
 * A plan is followed exactly by its vehicles (speed mode 32, lane-change mode 0,
   ``setSpeed`` each step from per-step samples, lane changes at the planned instants with
   the replay's ``moveTo`` fix) until its release (``strategies.zone.release``): its
-  last breakpoint / lane change, at least t_merge + ``decide.HOLD``.
+  last breakpoint / lane change, at least t_merge + plan_hold (the proofs' horizon).
 * The proved runtime shield of ``strategies.shield`` (SPEC §7, one implementation with the
   replay) guards every step (``driver``, ``shielding``): every vehicle under a plan is
   monitored against every vehicle ahead in its lane; a braking answer brakes it at b_f and

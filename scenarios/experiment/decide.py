@@ -50,12 +50,6 @@ MAX_PLAN_TIME = 60.0  # s: plans whose last breakpoint / lane change comes later
 # The roadside unit's compute budget per decision: the first MAX_CANDIDATES candidates of
 # the §3.2.1 order, then the gaps (``controllers.plan`` narrowed by ``budget``).
 MAX_CANDIDATES = 6
-# Plans hold their vehicles until t_merge + HOLD (``zone.release``).  Releasing before
-# plan_hold keeps the controller's guarantees: after t_merge every planned speed is
-# constant, so the gaps checked up to plan_hold hold before it and a pair that is
-# recoverable then (Ref-11) is recoverable earlier (same speeds, a larger gap).  Holding
-# the full 30 s in traffic keeps slowed vehicles slow long enough to block the next plans.
-HOLD = 10.0
 
 
 def why_not(ctl: Preemptive, nb: Neighbourhood) -> str:
@@ -138,7 +132,7 @@ def round_of(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows
     ramp = tuple(Vehicle(R, ctl.vtypes[R], "ramp", x, res[R][SPEED]) for x, R in due)
     cm = committed(ctl, res, rows, t, {R for _, R in due})
     zone = Zone(ramp, outer, inner, cm, frozenset(ctl.braking))
-    plans = coordinate(zone, ctl.controller, P, FLOAT, HOLD,
+    plans = coordinate(zone, ctl.controller, P, FLOAT, None,
                        lambda pl, state: reject(ctl, pl, state, res, rows) is None, MAX_CANDIDATES)
     n_before = len(cm)
     d0 = time.perf_counter()
@@ -156,7 +150,7 @@ def round_of(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, rows
             st.chained += n_before > 0
             st.adopted_out_of_domain += not inside
             st.paths["/".join(pl.path)] += 1
-            ctl.adopt(veh_api, pl, R.id, t, k, t + float(release(FLOAT, P, pl, HOLD)))
+            ctl.adopt(veh_api, pl, R.id, t, k, t + float(release(FLOAT, P, pl)))
             n_before += 1
             continue
         st.fallback += 1
@@ -245,7 +239,7 @@ def reject(ctl: Preemptive, pl: Plan, state: MergeState, res: Results, rows: Lan
     if not pl.feasible:
         st.undefined += 1
         return "undefined " + pl.note
-    if release(FLOAT, ctl.P, pl, HOLD) > MAX_PLAN_TIME:  # type: ignore[operator]
+    if release(FLOAT, ctl.P, pl) > MAX_PLAN_TIME:  # type: ignore[operator]
         # e.g. a lane change at S_p / v_p of a p crawling in a jam: no roadside unit
         # commits vehicles that far ahead (and the per-step samples would not fit).
         st.rejected_long += 1
@@ -262,5 +256,5 @@ def reject(ctl: Preemptive, pl: Plan, state: MergeState, res: Results, rows: Lan
     return None
 
 
-__all__ = ["CONTROL_X", "HOLD", "MAIN_ZONE_HI", "MAX_CANDIDATES", "MAX_PLAN_TIME", "REPLAN_PERIOD",
+__all__ = ["CONTROL_X", "MAIN_ZONE_HI", "MAX_CANDIDATES", "MAX_PLAN_TIME", "REPLAN_PERIOD",
            "round_of"]
