@@ -56,15 +56,15 @@ def test_shield_intervention_on_a_scripted_braking_leader(
 ) -> None:
     scn = braking_leader()
     res, states = run_spied(rp, scn, "reference", monkeypatch)
-    # The shield's monitor fires once, in the state at 1.7 s: the plan's room (Ref-14)
-    # absorbs pm1's braking for 0.7 s, then p's planned command no longer keeps Safe_ρ
+    # The shield's monitor fires once, in the state at 2.7 s: the plan's room (Ref-14)
+    # absorbs pm1's braking for 1.7 s, then p's planned command no longer keeps Safe_ρ
     # behind it; p brakes at b_f, the plan is handed back.
-    assert res["shield"] == [{"t": 1.7, "vehicle": "p", "reason": "monitor"}]
+    assert res["shield"] == [{"t": 2.7, "vehicle": "p", "reason": "monitor"}]
     decisions = res["decisions"]
     first = {"t": 0.0, "vehicle": "R", "path": ["lc.direct", "gap.lead_accel"], "in_domain": True}
     assert decisions[0] == first
     # R is asked again one second after the hand-back and takes the gap as it is then.
-    assert decisions[1]["t"] == pytest.approx(1.7 + 1.0) and decisions[1]["path"] == ["gap.accept"]
+    assert decisions[1]["t"] == pytest.approx(2.7 + 1.0) and decisions[1]["path"] == ["gap.accept"]
     assert [d["t"] for d in decisions] == sorted({d["t"] for d in decisions})
     assert all(d["vehicle"] == "R" for d in decisions)
     # The result's path ends in the last decision (identical consecutive ones named once).
