@@ -45,7 +45,7 @@ from .cases import Ctx, planned
 from .kinematics import Trajectory
 from .params import Params
 from .plan import Plan
-from .safety import PLAN_CHECK, floor_waived, horizon, outside, traffic_pair
+from .safety import PLAN_CHECK, floor_waived, gap_at, horizon, outside, traffic_pair
 from .state import Neighbourhood, Vehicle, t_normal
 
 
@@ -126,23 +126,19 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
         else:
             t_m, v_m, x_m = t_r + ar.div(L - x_r, v_star, "accept"), v_star, L
     x.require(ar.le(L, x_m), "R's body on the acceleration lane at the merge")
-    # A necessary part of the pair checks below, in a few operations: at t_merge both
-    # neighbours at S_safe (the checks ask S_safe + plan_margin / 2 on an interval that
-    # starts there), so the gaps out of R's reach are refused without the closed form.
-    S = x.c(P.S_safe)
-    if lead is not None:
-        x.require(ar.le(S + x.length(lead) + x_m, lead.x + lead.v * t_m), "leader ahead at the merge")
-    if follow is not None:
-        x.require(ar.le(S + L + follow.x + follow.v * t_m, x_m), "follower behind at the merge")
     traj = Trajectory(R0.x, R0.v, (*pre, (t_s, a), (t_r, zero)))
     plan = Plan(x.controller, tuple(x.path), True, (planned(R0, "ramp", traj, t_m, "outer"),),
                 merge_time=t_m, merge_x=x_m, order={"ramp": (R0.id,), "outer": (R0.id,)}, v_merge=v_m)
     vp, H = plan.vehicles[0], horizon(ar, P, plan)
     lv = None if lead is None else outside(ar, lead, "outer")
     fv = None if follow is None else outside(ar, follow, "outer")
-    for ahead, behind in ((lv, vp), (vp, fv)):
-        if ahead is None or behind is None:
-            continue
+    pairs = [(a, b) for a, b in ((lv, vp), (vp, fv)) if a is not None and b is not None]
+    # A necessary part of the pair checks, in a few operations: both gaps at S_safe at
+    # t_merge (the checks ask S_safe + plan_margin / 2 on an interval that starts there),
+    # so the gaps out of R's reach are refused before any closed form is built.
+    for ahead, behind in pairs:
+        x.require(ar.le(x.c(P.S_safe), gap_at(ar, P, ahead, behind, t_m)[0]), "gaps at the merge")
+    for ahead, behind in pairs:
         for name, cond in traffic_pair(ar, P, plan, ahead, behind, "outer", H, vp):
             x.require(cond, PLAN_CHECK + name)
     return plan

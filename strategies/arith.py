@@ -164,7 +164,9 @@ class MarginArith(FloatArith):
     one.  A caller falls back to ``ExactArith`` on ``Undecided`` (a computed value
     within a micrometre of a boundary): the same verdict at a fraction of the cost."""
 
-    MAX_INPUT = 1e4  # |x|, |v| of the inputs the bound above is stated for
+    # The inputs the bound above is stated for: then positions × decel, gaps × 2 decel
+    # (|gap| ≤ 1e4, decel ≤ 4.5) and squared speed differences all stay below 1e5.
+    MAX_X, MAX_V = 5e3, 150.0
 
     def num(self, x: int | Fraction | str) -> Leaf:
         return Leaf(Fraction(x))

@@ -150,7 +150,7 @@ def exact(ar: ExactArith, v: Vehicle) -> Vehicle:
 def floats(v: Vehicle) -> Vehicle | None:
     """``v`` over floats for ``MARGIN``, or None if beyond the range its bound is for."""
     x, s = float(v.x), float(v.v)
-    if abs(x) > MarginArith.MAX_INPUT or abs(s) > MarginArith.MAX_INPUT:
+    if abs(x) > MarginArith.MAX_X or abs(s) > MarginArith.MAX_V:
         return None
     return Vehicle(v.id, v.vtype, v.lane, MARGIN.leaf(x), MARGIN.leaf(s))
 

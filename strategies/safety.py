@@ -160,9 +160,14 @@ def pair_holds(ar: Arith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePla
 def handover(ar: Arith, P: Params, lv: VehiclePlan, fv: VehiclePlan, H: Num) -> Bool:
     """At the hand-over H the follower can still keep S_safe braking at its decel
     (``recoverable``, what the domain demands of an initial state)."""
-    (xl, vl), (xf, vf) = lv.traj.at(ar, H), fv.traj.at(ar, H)
-    gap = xl - ar.num(P.types[lv.vtype].length) - xf
+    gap, vf, vl = gap_at(ar, P, lv, fv, H)
     return recoverable(ar, P, gap, vf - vl, ar.num(P.types[fv.vtype].decel))
+
+
+def gap_at(ar: Arith, P: Params, lv: VehiclePlan, fv: VehiclePlan, t: Num) -> tuple[Num, Num, Num]:
+    """(bumper-to-bumper gap, v_f, v_l) of ``fv`` behind ``lv`` at instant t (unclamped)."""
+    (xl, vl), (xf, vf) = lv.traj.at(ar, t), fv.traj.at(ar, t)
+    return xl - ar.num(P.types[lv.vtype].length) - xf, vf, vl
 
 
 def outside(ar: Arith, u: Vehicle, lane: str) -> VehiclePlan:

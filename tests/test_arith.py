@@ -14,7 +14,7 @@ from mergeproof.strategies.arith import MARGIN, ExactArith, Undecided
 from mergeproof.strategies.domain import Domain, mainline_in_domain, ramp_in_domain, state_conditions
 from mergeproof.strategies.domain import conditions as domain_conditions
 from mergeproof.strategies.params import DEFAULT as P
-from mergeproof.strategies.shield import room_distance, spacing_line
+from mergeproof.strategies.shield import room_distance, room_spacing, spacing_line
 from mergeproof.strategies.state import MergeState, Vehicle, gaps, neighbourhood
 
 
@@ -71,8 +71,9 @@ def test_the_domain_decides_as_exact_arithmetic_on_its_boundaries() -> None:
 
 def test_params_is_a_value_and_its_line_is_room_distance() -> None:
     """``Params`` hashes by value (also after pickling into a worker), so the memoised
-    ``spacing_line`` of an equal copy is the same and of a changed one is new; the line
-    is D_ρ at 0 and at v_max (``room_distance``) over exact arithmetic."""
+    ``spacing_line`` of an equal copy is the same and of a changed one is new; the
+    memoised ``room_spacing`` is still the chord its docstring claims: S_safe + D_ρ(v, v)
+    at both ends of [0, v_max] and above it in between (``room_distance``)."""
     Q = pickle.loads(pickle.dumps(P))
     assert Q == P and hash(Q) == hash(P) and spacing_line(Q, "CAT", "CAV") == spacing_line(P, "CAT", "CAV")
     R = replace(P, S_safe=F(2))
@@ -80,5 +81,8 @@ def test_params_is_a_value_and_its_line_is_room_distance() -> None:
     assert spacing_line(R, "CAV", "CAV")[0] == spacing_line(P, "CAV", "CAV")[0] + 2 - P.S_safe
     ex = ExactArith()
     for fol, lead in (("CAT", "CAV"), ("CAV", "CAT"), ("CAV", "CAV")):
-        d0, d1 = (room_distance(ex, P, fol, lead, ex.num(u), ex.num(u)).lo for u in (0, P.v_max))
-        assert spacing_line(P, fol, lead) == (P.S_safe + d0, (d1 - d0) / P.v_max)
+        for k in range(11):
+            u = ex.num(P.v_max * F(k, 10))
+            chord = room_spacing(ex, P, fol, lead, u)
+            curve = ex.num(P.S_safe) + room_distance(ex, P, fol, lead, u, u)
+            assert ex.le(curve, chord) and (0 < k < 10 or ex.le(chord, curve)), (fol, lead, k)
