@@ -19,6 +19,7 @@ from mergeproof.scenarios.reproduce_tables import (
     seeds_text,
     sensitivity_table,
     shield_table,
+    stops_table,
     total_delay_table,
 )
 
@@ -152,6 +153,14 @@ def findings(doc: dict[str, Any]) -> list[str]:
     out.append(f"- **Safety.** {col} collisions under preemptive; controlled vehicles braked beyond their"
                f" Table 1 deceleration {hb} times under preemptive ({hb_none} times for the ramp vehicles"
                " under none); every combination's counts are in the safety table.")
+    stops = [r["ramp_stops"]["preemptive"] for r in rows if "ramp_stops" in r]
+    if stops:
+        gap = [f"{r['mainline']}/{r['ramp']} ({r['ramp_stops']['preemptive']['with_gap_vehicles']})"
+               for r in rows if r.get("ramp_stops", {}).get("preemptive", {}).get("with_gap_vehicles")]
+        out.append(f"- **Stops.** {sum(s['vehicles'] for s in stops)} ramp vehicles came to rest on the"
+                   " acceleration lane under preemptive, "
+                   f"{sum(s['with_gap_vehicles'] for s in stops)} of them while the outer lane had a gap"
+                   " they could take" + (f": {', '.join(gap)}" if gap else "") + " (stops table).")
     n = [split_merges(r["merges"]) for r in rows]
     coop, gap = sum(x["cooperative"] for x in n), sum(x["gap_accept"] for x in n)
     if coop + gap:
@@ -170,7 +179,8 @@ def _combos(rows: list[dict[str, Any]]) -> str:
 
 def readme(doc: dict[str, Any], wall_s: float) -> str:
     lines = header(doc, wall_s) + main_table(doc) + findings(doc) + other_table(doc)
-    lines += total_delay_table(doc) + safety_table(doc) + merges_table(doc) + sensitivity_table(doc)
+    lines += total_delay_table(doc) + safety_table(doc) + stops_table(doc) + merges_table(doc)
+    lines += sensitivity_table(doc)
     lines += bookkeeping_table(doc) + shield_table(doc) + reasons_table(doc)
     lines += ["", FIGURES, ""]
     return "\n".join(lines)

@@ -30,6 +30,7 @@ METRICS = (  # (row key, run key, higher is better)
 SENSITIVITY_METRICS = ("mainline_delay", "ramp_delay", "throughput")
 HARD_SUMS = ("controlled", "controlled_vehicles", "other", "other_vehicles")
 SSM_SUMS = ("conflicts", "controlled", "other", "following", "merging")
+STOP_SUMS = ("vehicles", "seconds", "with_gap_vehicles", "with_gap_seconds")  # ``experiment.stops``
 TOTAL_SUMS = ("measured", "unfinished", "unserved")
 TOTAL_MEANS = ("delay", "insertion_delay", "total", "unserved_wait", "total_with_unserved")
 
@@ -80,6 +81,13 @@ def hard_braking(runs: list[dict[str, Any]]) -> dict[str, Any]:
     for k in ("controlled_max_decel", "other_max_decel"):
         d[k] = max((p[k] for p in parts), default=0.0)
     return d
+
+
+def ramp_stops(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """``experiment.stops`` over seeds: vehicles and seconds summed."""
+    parts = [r["ramp_stops"] for r in runs if "ramp_stops" in r]
+    return {k: rnd(sum(p[k] for p in parts)) if k.endswith("seconds") else sum(p[k] for p in parts)
+            for k in STOP_SUMS}
 
 
 def ssm(runs: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -168,6 +176,7 @@ def row(by: dict[Key, dict[str, Any]], m: int, r: int, seeds: int, share: float,
     out["collision_kinds"] = kinds([b for _, b in pairs])
     out["emergency_braking"] = per_strategy(pairs, lambda rs: sum(x["emergency_braking"] for x in rs))
     out["hard_braking"] = per_strategy(pairs, hard_braking)
+    out["ramp_stops"] = per_strategy(pairs, ramp_stops)
     out["ssm_conflicts"] = per_strategy(pairs, ssm)
     out["total_delay"] = per_strategy(pairs, total_delay)
     out["insertion_backlog"] = per_strategy(pairs, lambda rs: {

@@ -99,6 +99,25 @@ def safety_table(doc: dict[str, Any]) -> list[str]:
     return lines
 
 
+def stops_table(doc: dict[str, Any]) -> list[str]:
+    lines = ["", "## Ramp vehicles at rest on the acceleration lane", "",
+             "A ramp vehicle at rest (v ≤ 0.1 m/s, SUMO's halting speed) between x = 0 and L_b in the"
+             " measured window; *with a gap*: at rest while the outer lane had a gap it could take — R,"
+             " put at rest into the outer lane where it stood, would be in the shield's Room_ρ with both"
+             " neighbours there (`scenarios/experiment/stops.py`). Vehicles / seconds, summed over"
+             " seeds.", "",
+             "| mainline | ramp | at rest, none | at rest, pre | with a gap, none | with a gap, pre |",
+             "|---|---|---|---|---|---|"]
+    for row in doc["rows"]:
+        st = row.get("ramp_stops")
+        if st is None:
+            continue
+        cells = [f"{st[s][k]} / {fmt(st[s][k2], 1)} s" for k, k2 in
+                 (("vehicles", "seconds"), ("with_gap_vehicles", "with_gap_seconds")) for s in STRATS]
+        lines.append(f"| {row['mainline']} | {row['ramp']} | " + " | ".join(cells) + " |")
+    return lines if len(lines) > 6 else []
+
+
 def merges_table(doc: dict[str, Any]) -> list[str]:
     lines = ["", "## Merges by case path (preemptive, summed over seeds)", "",
              "Every merge is made on an adopted plan and counted by its case path (`control.merged_paths`):"

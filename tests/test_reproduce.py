@@ -275,6 +275,9 @@ def test_quick_new_fields(quick: tuple[int, dict[str, Any], Path]) -> None:
             assert h["controlled"] + h["other"] == row["emergency_braking"][st]
             c = row["ssm_conflicts"][st]
             assert c["seeds"] == 1 and c["conflicts"] == c["controlled"] + c["other"]
+            r = row["ramp_stops"][st]
+            assert 0 <= r["with_gap_vehicles"] <= r["vehicles"]
+            assert 0.0 <= r["with_gap_seconds"] <= r["seconds"]
         assert sum(row["merges"].values()) == row["control"]["merged_plan"]  # every merge by its path
     sens = doc["sensitivity"]
     assert [s["truck_share"] for s in sens] == [0.0, 0.2, 0.4]
@@ -283,6 +286,8 @@ def test_quick_new_fields(quick: tuple[int, dict[str, Any], Path]) -> None:
     assert sens[1]["mainline_delay"]["none"] == mid["mainline_delay"]["none"]
     assert sens[1]["merges"] == mid["merges"]
     assert sens[0]["mainline_delay"]["none"] != sens[2]["mainline_delay"]["none"]  # other vehicles
+    if any(row["ramp_stops"][st]["vehicles"] for row in doc["rows"] for st in ("none", "preemptive")):
+        assert "## Ramp vehicles at rest on the acceleration lane" in text
     for title in ("## Truck-share sensitivity", "## Total delay", "## Merges by case path", "## Safety"):
         assert title in text
     lo = min(p["preemptive"] for p in doc["paper"]["mainline_delay"])

@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from mergeproof.scenarios.experiment.observe import FUEL, LaneMap
+from mergeproof.scenarios.experiment.stops import HALT, Stops, observe
+from mergeproof.scenarios.experiment.stops import summary as stops_summary
 from mergeproof.scenarios.replay_sumo import LANE, POS, SPEED, Results
 from mergeproof.strategies.params import DEFAULT, Params
 
@@ -80,6 +82,9 @@ class Meas:
     fuel_mg: float = 0.0
     through: int = 0
     trace: list[tuple[float, float, float, int, int]] = field(default_factory=list)
+    P: Params = DEFAULT
+    vtypes: dict[str, str] = field(default_factory=dict)  # for ``stops`` (its room checks)
+    stops: Stops = field(default_factory=Stops)
 
 
 def measure(m: Meas, t: float, res: Results, lane_map: LaneMap,
@@ -90,6 +95,9 @@ def measure(m: Meas, t: float, res: Results, lane_map: LaneMap,
     b = int((t - m.warmup) // SPEED_BIN)
     v_sum, v_n, t_in, t_out = m.v_sum, m.v_n, m.t_in, m.t_out
     acc = m.bins.setdefault(b, [0.0, 0]) if in_window else None
+    resting: list[tuple[str, float]] = []
+    outer: list[tuple[float, float, str]] = []
+    L_b = float(m.P.L_b)
     for vid, r in res.items():
         li, off = lane_map[r[LANE]]
         x, v = r[POS] + off, r[SPEED]
@@ -109,6 +117,10 @@ def measure(m: Meas, t: float, res: Results, lane_map: LaneMap,
                     t_out[vid] = t - dt + dt * (X_OUT - xp) / (x - xp)
         if not in_window:
             continue
+        if li == 1:
+            outer.append((x, v, vid))
+        elif li == 0 and v <= HALT and 0.0 <= x <= L_b and s[4] == "ramp":
+            resting.append((vid, x))
         m.fuel_mg += r[FUEL] * dt
         if xp is not None:
             if xp < X_OUT <= x:
@@ -134,6 +146,8 @@ def measure(m: Meas, t: float, res: Results, lane_map: LaneMap,
                 acc[1] += 1  # type: ignore[index]
         if tracing and li < 2:
             m.trace.append((round(t, 1), round(x, 1), round(v, 2), li, 1 if vid[0] == "r" else 0))
+    if resting:
+        observe(m.stops, m.P, m.vtypes, resting, outer)
 
 
 def origin_of(vid: str) -> str:
@@ -175,6 +189,7 @@ def summary(m: Meas, P: Params) -> dict[str, Any]:
     out["throughput_vph"] = m.through * 3600.0 / duration
     out["emergency_braking"] = m.emergency
     out["emergency_max_decel"] = round(m.emergency_max, 2)
+    out["ramp_stops"] = stops_summary(m.stops, m.dt)
     out["speed_series"] = [[round(k * SPEED_BIN, 1), s / n] for k, (s, n) in sorted(m.bins.items())]
     return out
 

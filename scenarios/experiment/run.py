@@ -143,7 +143,7 @@ def simulate(
     m = Meas(
         warmup=spec.warmup, end=spec.warmup + spec.duration, dt=dt,
         decel_dv={d.id: (float(P.types[d.vtype].decel) + 1e-6) * dt for d in deps},
-        x_in={d.id: section(d.origin, P)[0] for d in deps}, measured=measured,
+        x_in={d.id: section(d.origin, P)[0] for d in deps}, measured=measured, P=P, vtypes=vtypes,
     )
     ctl = Preemptive(P, geo, vtypes, lane_map, controller) if spec.strategy == "preemptive" else None
     controlled = {d.id for d in deps if origin_of(d.id) == "ramp"}
