@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from mergeproof.scenarios.experiment.stops import Stops, observe, summary, takeable
 from mergeproof.strategies.arith import FLOAT
 from mergeproof.strategies.params import DEFAULT
@@ -12,9 +13,30 @@ TYPES = {"R": "CAV", "l": "CAV", "f": "CAV", "T": "CAT"}
 X = 150.0  # R at rest here, on the acceleration lane
 
 
-def constant_need(v_f: float, rtype: str = "CAV") -> float:
-    """The follower gap the constant model needs: S_safe + v_f²/(2 A_R) (Eq (14))."""
-    return float(P.S_safe) + v_f * v_f / (2.0 * float(P.types[rtype].accel))
+def room_margin_min(x_R: float, lead: tuple[float, float] | None, follow: tuple[float, float] | None,
+                    horizon: float = 60.0, dt: float = 0.01) -> float:
+    """The smallest Room_ρ margin along R's run from rest (A_R to its leader's speed or
+    v_max), sampled every ``dt``: g − S_safe − max(0, D_ρ), by ``room_distance`` at
+    each instant — independent of the closed form ``takeable`` uses."""
+    a, L = float(P.types["CAV"].accel), float(P.types["CAV"].length)
+    v_star = float(P.v_max) if lead is None else min(float(P.v_max), lead[1])
+    worst, t = float("inf"), 0.0
+    while t <= horizon:
+        v_R = min(a * t, v_star)
+        t1 = v_star / a
+        x = x_R + (a * t * t / 2 if t <= t1 else a * t1 * t1 / 2 + v_star * (t - t1))
+        for pair in ((lead, "lead"), (follow, "follow")):
+            veh, role = pair
+            if veh is None:
+                continue
+            xo, vo = veh[0] + veh[1] * t, veh[1]
+            if role == "lead":
+                g, d = xo - L - x, room_distance(FLOAT, P, "CAV", "CAV", v_R, vo)
+            else:
+                g, d = x - L - xo, room_distance(FLOAT, P, "CAV", "CAV", vo, v_R)
+            worst = min(worst, g - float(P.S_safe) - max(0.0, d))
+        t += dt
+    return worst
 
 
 def behind(g: float, v: float, vid: str = "f") -> tuple[float, float, str]:
@@ -26,19 +48,22 @@ def test_an_empty_outer_lane_is_a_gap() -> None:
     assert takeable(P, TYPES, "R", X, [])
 
 
-def test_a_fast_follower_needs_the_constant_models_distance() -> None:
-    # A follower at 10 m/s: the constant model (R speeding up from rest) needs more than
-    # Room_ρ here, so the boundary is S_safe + v_f²/(2 A_R).
-    need = constant_need(10.0)
-    assert takeable(P, TYPES, "R", X, [behind(need + 0.01, 10.0)])
-    assert not takeable(P, TYPES, "R", X, [behind(need - 0.01, 10.0)])
-    # At 27 m/s, 100 m back is no gap; 200 m is.
+def test_a_fast_follower_needs_room_along_the_whole_run() -> None:
     assert not takeable(P, TYPES, "R", X, [behind(100.0, 27.0)])
-    assert takeable(P, TYPES, "R", X, [behind(200.0, 27.0)])
+    assert takeable(P, TYPES, "R", X, [behind(300.0, 27.0)])
+
+
+@pytest.mark.parametrize("g,v", [(20.0, 5.0), (25.0, 12.0), (90.0, 12.0), (60.0, 20.0), (120.0, 20.0),
+                                 (100.0, 25.0), (180.0, 25.0), (150.0, 27.0), (230.0, 27.0), (8.0, 0.0)])
+def test_takeable_agrees_with_room_sampled_along_the_run(g: float, v: float) -> None:
+    f = behind(g, v)
+    margin = room_margin_min(X, None, (f[0], f[1]))
+    assert abs(margin) > 0.05  # away from the boundary, where sampling decides alike
+    assert takeable(P, TYPES, "R", X, [f]) == (margin >= 0.0)
 
 
 def test_a_stopped_follower_needs_room_for_its_reaction_step() -> None:
-    # Room_ρ: the follower may speed up at A_f for a step before it brakes.
+    # Room_ρ: the follower may speed up at A_f for a step before it brakes; R only pulls away.
     need = float(P.S_safe) + room_distance(FLOAT, P, "CAV", "CAV", 0.0, 0.0)
     assert 0.0 < need - float(P.S_safe) < 0.1
     assert takeable(P, TYPES, "R", X, [behind(need + 0.001, 0.0)])

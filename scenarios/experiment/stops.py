@@ -3,18 +3,15 @@
 Issue 10's target: no ramp vehicle stops on the acceleration lane while the outer lane
 has a gap it could take.  A ramp vehicle R is *at rest* in a step when SUMO would call
 it halting (v ≤ ``HALT``) on the acceleration lane (0 ≤ x ≤ L_b).  The outer lane then
-has a gap R *could take* when R, put into the outer lane where it stands, at rest, is
-safe there in both traffic models (SPEC §7) without anyone's help:
-
-* ``braking``: it would be in the shield's invariant with both its neighbours
-  (``strategies.shield.room_ok``, Room_ρ) — the leader l far enough ahead that R,
-  speeding up at A_R for a reaction step, can still stop behind it, and the follower f
-  far enough back to brake to rest behind R;
-* ``constant``: speeding up from rest at A_R, R keeps S_safe to f at f's constant speed
-  v_f until it is as fast: g_f − v_f²/(2 A_R) ≥ S_safe (Eq (14)); l, no slower than R
-  until R reaches it, only pulls away.
-
-A gap short of that is no gap a merge from rest could take without cooperation.
+has a gap R *could take* when R, put into the outer lane where it stands and speeding
+up from rest at A_R to its leader's speed (v_max without one), keeps the shield's
+invariant Room_ρ (``strategies.shield.rooms_hold``) with both its neighbours there at
+every instant, each neighbour at its present speed (SPEC §7: Room_ρ is what the
+braking model needs, along the constant model's prediction): R can stop behind its
+leader l at any moment, and the follower f can brake to rest behind R at any moment.
+The lane end and the paper's merge-speed floor (Eq (15)) are left out: this is the
+physics of the gap, not ``gap.accept``'s own rule, so a stop with such a gap is a merge
+the controller's rules (or its timing) left on the table.
 
 Per strategy, over the measured window: the ramp vehicles that came to rest, those of
 them that saw such a gap while at rest, and the seconds of both.
@@ -26,8 +23,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mergeproof.strategies.arith import FLOAT
+from mergeproof.strategies.kinematics import Trajectory
 from mergeproof.strategies.params import Params
-from mergeproof.strategies.shield import room_ok
+from mergeproof.strategies.shield import rooms_hold
 
 HALT = 0.1  # m/s: SUMO's halting speed (its "halting" counts and the ssm device use it)
 
@@ -42,23 +40,24 @@ class Stops:
 
 def takeable(P: Params, vtypes: dict[str, str], R: str, x_R: float,
              outer: list[tuple[float, float, str]]) -> bool:
-    """R at rest at ``x_R`` would be in Room_ρ with its outer-lane neighbours (``outer``:
-    (x, v, id) of the outer lane, front bumpers, ascending)."""
+    """R at rest at ``x_R`` could take the gap of ``outer`` ((x, v, id), front bumpers,
+    ascending) around it (module docstring)."""
     t_R = vtypes[R]
     lead = next(((x, v, vid) for x, v, vid in outer if x > x_R), None)
     follow = next(((x, v, vid) for x, v, vid in reversed(outer) if x <= x_R), None)
+    v_star = float(P.v_max) if lead is None else min(float(P.v_max), lead[1])
+    a_R = float(P.types[t_R].accel)
+    me = Trajectory(x_R, 0.0, ((0.0, a_R), (v_star / a_R, 0.0)))
     if lead is not None:
         x_l, v_l, l_id = lead
         t_l = vtypes[l_id]
-        g = x_l - float(P.types[t_l].length) - x_R
-        if not room_ok(FLOAT, P, t_R, t_l, g, 0.0, v_l):
+        if not rooms_hold(FLOAT, P, Trajectory.constant(FLOAT, x_l, v_l), me, float(P.types[t_l].length),
+                          0.0, None, t_R, t_l):
             return False
     if follow is not None:
         x_f, v_f, f_id = follow
-        g = x_R - float(P.types[t_R].length) - x_f
-        if not room_ok(FLOAT, P, vtypes[f_id], t_R, g, v_f, 0.0):
-            return False
-        if g - v_f * v_f / (2.0 * float(P.types[t_R].accel)) < float(P.S_safe):
+        if not rooms_hold(FLOAT, P, me, Trajectory.constant(FLOAT, x_f, v_f), float(P.types[t_R].length),
+                          0.0, None, vtypes[f_id], t_R):
             return False
     return True
 
