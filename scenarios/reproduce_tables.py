@@ -103,9 +103,9 @@ def stops_table(doc: dict[str, Any]) -> list[str]:
     lines = ["", "## Ramp vehicles at rest on the acceleration lane", "",
              "A ramp vehicle at rest (v ≤ 0.1 m/s, SUMO's halting speed) between x = 0 and L_b in the"
              " measured window; *with a gap*: at rest while the outer lane had a gap it could take — R,"
-             " put at rest into the outer lane where it stood, would be in the shield's Room_ρ with both"
-             " neighbours there (`scenarios/experiment/stops.py`). Vehicles / seconds, summed over"
-             " seeds.", "",
+             " put into the outer lane where it stood and speeding up from rest, would keep the shield's"
+             " Room_ρ with both neighbours (at their speeds) at every instant"
+             " (`scenarios/experiment/stops.py`). Vehicles / seconds, summed over seeds.", "",
              "| mainline | ramp | at rest, none | at rest, pre | with a gap, none | with a gap, pre |",
              "|---|---|---|---|---|---|"]
     for row in doc["rows"]:
