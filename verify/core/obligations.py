@@ -206,10 +206,13 @@ def checks(ar: Arith, P: Params, plan: Plan, nb: Neighbourhood, post_merge: Num)
                 if oa is None or ob is None:
                     continue
                 lo = ar.max(oa[0], ob[0])
-                hi = H
+                # Two planned vehicles: for every t, as reference checks them (``safety.conditions``)
+                # — stronger than the post-merge horizon, and no min with t_merge + post_merge
+                # for nlsat to split on.  Traffic outside the plan: until the hand-over.
+                hi = None if va.id in planned and vb.id in planned else H
                 for e in (oa[1], ob[1]):
                     if e is not None:
-                        hi = ar.min(hi, e)
+                        hi = e if hi is None else ar.min(hi, e)
                 out.append(Check("gap.continuous", f"{lane}:{va.id}~{vb.id}",
                                  lambda a, t, va=va, vb=vb: apart(a, P, va, vb, t),
                                  interval=(lo, hi), pair=(va.id, vb.id)))
