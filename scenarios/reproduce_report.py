@@ -155,12 +155,12 @@ def findings(doc: dict[str, Any]) -> list[str]:
                " under none); every combination's counts are in the safety table.")
     stops = [r["ramp_stops"]["preemptive"] for r in rows if "ramp_stops" in r]
     if stops:
-        gap = [f"{r['mainline']}/{r['ramp']} ({r['ramp_stops']['preemptive']['with_gap_vehicles']})"
-               for r in rows if r.get("ramp_stops", {}).get("preemptive", {}).get("with_gap_vehicles")]
+        where = [f"{r['mainline']}/{r['ramp']} ({r['ramp_stops']['preemptive']['with_gap_vehicles']})"
+                 for r in rows if r.get("ramp_stops", {}).get("preemptive", {}).get("with_gap_vehicles")]
         out.append(f"- **Stops.** {sum(s['vehicles'] for s in stops)} ramp vehicles came to rest on the"
                    " acceleration lane under preemptive, "
                    f"{sum(s['with_gap_vehicles'] for s in stops)} of them while the outer lane had a gap"
-                   " they could take" + (f": {', '.join(gap)}" if gap else "") + " (stops table).")
+                   " they could take" + (f": {', '.join(where)}" if where else "") + " (stops table).")
     n = [split_merges(r["merges"]) for r in rows]
     coop, gap = sum(x["cooperative"] for x in n), sum(x["gap_accept"] for x in n)
     if coop + gap:

@@ -108,14 +108,13 @@ def stops_table(doc: dict[str, Any]) -> list[str]:
              " (`scenarios/experiment/stops.py`). Vehicles / seconds, summed over seeds.", "",
              "| mainline | ramp | at rest, none | at rest, pre | with a gap, none | with a gap, pre |",
              "|---|---|---|---|---|---|"]
-    for row in doc["rows"]:
-        st = row.get("ramp_stops")
-        if st is None:
-            continue
+    rows = [row for row in doc["rows"] if "ramp_stops" in row]  # a table2 from before the field: none
+    for row in rows:
+        st = row["ramp_stops"]
         cells = [f"{st[s][k]} / {fmt(st[s][k2], 1)} s" for k, k2 in
                  (("vehicles", "seconds"), ("with_gap_vehicles", "with_gap_seconds")) for s in STRATS]
         lines.append(f"| {row['mainline']} | {row['ramp']} | " + " | ".join(cells) + " |")
-    return lines if len(lines) > 6 else []
+    return lines if rows else []
 
 
 def merges_table(doc: dict[str, Any]) -> list[str]:

@@ -308,3 +308,15 @@ def test_another_controller_plans_in_the_worker_processes(monkeypatch: pytest.Mo
     version = reproduce.controller_version(gm)
     assert version["spec"] == gm and len(version["module_sha256"]) == 16
     assert "module_sha256" not in reproduce.controller_version()
+
+
+def test_stops_table_only_with_the_field() -> None:
+    """A table2 from before ``ramp_stops`` gets no stops table, not an empty one."""
+    from mergeproof.scenarios.reproduce_tables import stops_table
+
+    zero = {"vehicles": 0, "seconds": 0.0, "with_gap_vehicles": 0, "with_gap_seconds": 0.0}
+    some = {"vehicles": 3, "seconds": 12.5, "with_gap_vehicles": 1, "with_gap_seconds": 0.4}
+    assert stops_table({"rows": [{"mainline": 1000, "ramp": 300}]}) == []
+    lines = stops_table({"rows": [{"mainline": 1000, "ramp": 300,
+                                   "ramp_stops": {"none": zero, "preemptive": some}}]})
+    assert lines[-1] == "| 1000 | 300 | 0 / 0.0 s | 3 / 12.5 s | 0 / 0.0 s | 1 / 0.4 s |"
