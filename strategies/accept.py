@@ -38,6 +38,7 @@ checks against the rest of the state.
 
 from __future__ import annotations
 
+import functools
 from fractions import Fraction
 
 from .arith import Num
@@ -169,6 +170,7 @@ def approach(x: Ctx, R: Vehicle) -> tuple[Vehicle, Num, tuple[tuple[Num, Num], .
     return R, t_normal(ar, R), hold, ar.max(R.x, zero)
 
 
+@functools.lru_cache(maxsize=256)
 def wait_at(P: Params, vtype: str) -> Fraction:
     """Where ``fallback`` lets R of this type come to rest: ``P.fallback_stop`` before the
     last point from which gap.accept can still start from rest — reach v_min at A_R

@@ -49,6 +49,8 @@ class Undecided(ArithmeticError):
 
 
 class Arith(Protocol):
+    concrete: bool  # numbers, not terms: a result may be kept on the objects it is about
+
     def num(self, x: int | Fraction | str) -> Num: ...
     def div(self, a: Num, b: Num, eq: str) -> Num: ...
     def sqrt(self, a: Num, eq: str) -> Num: ...
@@ -67,6 +69,8 @@ class Arith(Protocol):
 
 class _Concrete:
     """Shared part of the concrete arithmetics: booleans are Python bools."""
+
+    concrete = True
 
     def ge(self, a: Num, b: Num) -> bool:
         return self.le(b, a)  # type: ignore[attr-defined]
@@ -120,9 +124,26 @@ class _Concrete:
 class FloatArith(_Concrete):
     """Plain floats: what runs in SUMO."""
 
+    #: ``num`` remembers at most this many constants before it starts afresh.
+    MEMO = 4096
+
+    def __init__(self) -> None:
+        # id -> (the constant, its float): the controller asks for the same few Params
+        # fractions millions of times per run, and float() of a Fraction costs ~0.4 µs.
+        # Keeping the constant alive in the entry keeps its id from being reused.
+        self.memo: dict[int, tuple[Any, float]] = {}
+
     def num(self, x: int | Fraction | str) -> float:
-        # float() of an int or Fraction rounds exactly like float(Fraction(x)).
-        return float(Fraction(x)) if isinstance(x, str) else float(x)
+        hit = self.memo.get(id(x))
+        if hit is not None and hit[0] is x:
+            return hit[1]
+        # float() of an int or Fraction rounds exactly like float(Fraction(x)).  ``type``,
+        # not ``isinstance``: Fraction's ABC metaclass makes the latter slow.
+        f = float(Fraction(x)) if type(x) is str else float(x)
+        if len(self.memo) >= self.MEMO:
+            self.memo.clear()
+        self.memo[id(x)] = (x, f)
+        return f
 
     def div(self, a: float, b: float, eq: str) -> float:
         if b == 0:

@@ -59,8 +59,22 @@ class Trajectory:
         return Trajectory(x0, v0, ((ar.num(0), ar.num(0)),))
 
     def pieces(self, ar: Arith) -> list[Piece]:
-        """The unclamped pieces, states carried across breakpoints (no branching)."""
-        return ar.cached(("pieces", self), lambda: self.build_pieces(ar))
+        """The unclamped pieces, states carried across breakpoints (no branching).
+
+        A concrete arithmetic's are kept on the trajectory for the one that last asked (a
+        pure function of both): over floats the plan check asks for the same state and
+        committed trajectories thousands of times per decision round.  Not a field, so
+        equality, hashing and ``dataclasses.fields`` never see it.  z3's stay in its own
+        memo: where they are kept would change the order z3 meets its terms in, and so
+        its models."""
+        if not ar.concrete:
+            return ar.cached(("pieces", self), lambda: self.build_pieces(ar))
+        memo = self.__dict__.get("_pieces")
+        if memo is not None and memo[0] is ar:
+            return memo[1]
+        out = self.build_pieces(ar)
+        object.__setattr__(self, "_pieces", (ar, out))
+        return out
 
     def build_pieces(self, ar: Arith) -> list[Piece]:
         out: list[Piece] = []

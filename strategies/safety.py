@@ -8,7 +8,9 @@ it everywhere, so the unclamped ``pieces`` used for the gaps are the physical mo
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
+from fractions import Fraction
 
 from .arith import Arith, Bool, Num
 from .kinematics import MAX_SEGMENTS, Trajectory, common, gaps_hold
@@ -52,7 +54,13 @@ def check_spacing(ar: Arith, P: Params) -> Num:
     """The spacing the plan check demands.  The formulas plan gaps to S_safe +
     plan_margin; checking at half the margin keeps float rounding from flipping the
     decision; the proofs are against S_safe itself."""
-    return ar.num(P.S_safe + P.plan_margin / 2)
+    return ar.num(spacing(P))
+
+
+@functools.lru_cache(maxsize=256)
+def spacing(P: Params) -> Fraction:
+    """``check_spacing``'s value, exactly (memoised: the float check asks for it per pair)."""
+    return P.S_safe + P.plan_margin / 2
 
 
 def recoverable(ar: Arith, P: Params, gap: Num, dv: Num, decel: Num) -> Bool:
@@ -71,12 +79,19 @@ def floor_waived(ar: Arith, P: Params, vtype: str, x0: Num, v0: Num) -> Bool:
     x0⁺ + (v_min² − v0²) / 2A_R + v_min ρ + v_min² / 2b_R > L_b.  Then no merge is
     admissible at all, and an R stopped there (a hand-back of the shield) would block
     the ramp for good; it may merge slower than v_min, every gap obligation kept."""
-    t = P.types[vtype]
+    half_accel, half_decel = halved(P, vtype)
     v_min = ar.num(P.v_min)
     x_start = ar.max(x0, ar.num(0))
-    need = (x_start + (v_min * v_min - v0 * v0) * ar.num(1 / (2 * t.accel))
-            + v_min * ar.num(P.step) + v_min * v_min * ar.num(1 / (2 * t.decel)))
+    need = (x_start + (v_min * v_min - v0 * v0) * ar.num(half_accel)
+            + v_min * ar.num(P.step) + v_min * v_min * ar.num(half_decel))
     return ar.and_(ar.lt(v0, v_min), ar.lt(ar.num(P.L_b), need))
+
+
+@functools.lru_cache(maxsize=256)
+def halved(P: Params, vtype: str) -> tuple[Fraction, Fraction]:
+    """1 / 2A and 1 / 2b of a type, exactly (memoised, as ``spacing``)."""
+    t = P.types[vtype]
+    return 1 / (2 * t.accel), 1 / (2 * t.decel)
 
 
 def lane_pairs(plan: Plan) -> list[tuple[str, str, str]]:

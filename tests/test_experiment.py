@@ -57,3 +57,20 @@ def test_a_waiting_ramp_vehicle_follows_fallback() -> None:
     ctl.owner["R"] = SimpleNamespace(target="R")  # type: ignore[assignment]
     wait(ctl, api2, res, lanes(res, ctl.lane_map))
     assert api2.calls == []
+
+
+def test_a_released_ramp_vehicle_follows_fallback_and_a_mainline_one_idm() -> None:
+    # Released from a plan or the shield on the acceleration lane, R is not handed to IDM
+    # (which brakes beyond Table 1 decel for the lane end or a stopping ramp vehicle): it
+    # waits, commanded fallback's speed in this very step.  A mainline vehicle goes to IDM.
+    ctl, _ = _ctl()
+    api = _Api()
+    res = _res(150.0, 12.0, 140.0, 25.0, 20.0, 25.0)
+    ctl.rows = lanes(res, ctl.lane_map)
+    ctl.release(api, "R", res, 10.0)
+    fb = fallback(FLOAT, DEFAULT, Vehicle("R", "CAV", "ramp", 150.0, 12.0))
+    v_next = fb.vehicles[0].traj.speed(FLOAT, 0.1)
+    assert "R" in ctl.waiting and ("setSpeed", "R", v_next) in api.calls
+    assert ("setSpeed", "R", -1) not in api.calls and 12.0 - v_next <= 4.5 * 0.1 + 1e-9
+    ctl.release(api, "f", res, 10.0)
+    assert ("setSpeed", "f", -1) in api.calls and "f" not in ctl.waiting

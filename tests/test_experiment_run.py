@@ -200,3 +200,14 @@ def test_a_vehicle_handed_back_close_to_its_leader_is_not_braked_hard_by_idm() -
     assert res["collisions"] == []
     assert res["control"]["shield"]["monitor"] >= 1  # the hand-backs still happen
     assert res["hard_braking"]["controlled"] == 0, res["hard_braking"]
+
+
+@pytest.mark.sumo
+def test_a_ramp_vehicle_released_on_the_acceleration_lane_is_not_braked_hard() -> None:
+    # 1000/500, seed 0: r25 (a CAT), released 12 m behind r24 when both merges were refused,
+    # braked at 4.4 m/s² under IDM (CAT decel 4.0); later ones up to 9 m/s², for the lane
+    # end or a ramp vehicle stopping ahead.  They now follow fallback (driver.release).
+    res = run(RunSpec(1000, 500, "preemptive", 0, 300.0, 300.0))
+    assert res["collisions"] == []
+    assert res["control"]["handed_back"] >= 1  # hand-backs still happen
+    assert res["hard_braking"]["controlled"] == 0, res["hard_braking"]

@@ -105,7 +105,7 @@ CONTROLLER: tuple[Mutant, ...] = (
                new="ar.num(P.types[fv.vtype].length)"),),
            (4,), "gap check measures with the follower's length (swaps L_CAT and L_CAV)", "gap.continuous"),
     Mutant("safety.no_margin",
-           (_e(S_, "check_spacing", "sub", old="P.S_safe + P.plan_margin / 2", new="P.S_safe"),),
+           (_e(S_, "spacing", "sub", old="P.S_safe + P.plan_margin / 2", new="P.S_safe"),),
            (1,), "gaps checked against S_safe instead of S_safe + margin",
            equivalent="the proofs are against S_safe; the margin absorbs the replay's tracking error"),
     Mutant("safety.lane_end_no_step",

@@ -28,10 +28,12 @@ paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
   replay) guards every step (``driver``, ``shielding``): every vehicle under a plan is
   monitored against every vehicle ahead in its lane; a braking answer brakes it at b_f and
   hands the plan back; planned lane changes are made only under the shield's entry
-  conditions; a vehicle returns to IDM + LC2013 only in Inv with everyone ahead, else it
-  brakes under the shield until it is.  Interventions are counted by reason (``shield``,
-  ``stats.SHIELD_REASONS``).  Released vehicles closer than IDM's desired gap get a relaxed
-  IDM headway (``relaxed``).
+  conditions; a vehicle leaves the shield only in Inv with everyone ahead, else it brakes
+  under it until it is — a mainline vehicle to IDM + LC2013, a ramp vehicle to ``fallback``
+  (IDM braked ramp vehicles beyond Table 1 decel for the lane end or a ramp vehicle
+  stopping ahead).  Interventions are counted by reason (``shield``,
+  ``stats.SHIELD_REASONS``).  Released vehicles closer than IDM's desired gap, or closing
+  in, get a relaxed IDM headway (``relaxed``).
 * No adoptable plan with any candidate: the gaps of the outer lane, front to back
   (``gap.accept``, a case of ``reference`` proved like the others), under the same checks.
   Fallback (nothing adoptable): R follows ``reference``'s ``fallback`` (``waiting``: the

@@ -79,7 +79,7 @@ def relax(ctl: Preemptive, veh_api: Any, vid: str, res: Results, t: float) -> No
     gap = xl - ctl.length[ctl.vtypes[lead]] - xf
     v = max(res[vid][SPEED], 1.0)
     mg = min(ctl.min_gap, max(0.5, gap - 0.5))
-    tau = min(ctl.tau, max(0.1, (gap - mg) / v))
+    tau = min(ctl.tau, max(0.1, (gap - mg - closing(ctl, res, vid, lead)) / v))
     if tau < ctl.tau or mg < ctl.min_gap:
         ctl.relax[vid] = (t, tau, mg)
         veh_api.setTau(vid, tau)
@@ -100,25 +100,36 @@ def relax_gaps(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, ro
                 continue
             tau = min(ctl.tau, tau0 + RELAX_RATE * (t - t0))
             mg = min(ctl.min_gap, mg0 + 2 * RELAX_RATE * (t - t0))
-            gap = gaps.get(vid)
-            if gap is not None:
+            near = gaps.get(vid)
+            if near is not None:
                 # Regained no faster than the gap opens: a τ the gap is far from makes IDM
                 # brake beyond Table 1 decel (9 m/s² at 3.9 m and 26 m/s, seen at 1000/300).
+                gap, lead = near
                 v = max(res[vid][SPEED], 1.0)
                 mg = min(mg, max(mg0, gap - 0.5))
-                tau = min(tau, max(tau0, (gap - mg) / v) + RELAX_STEP)
+                tau = min(tau, max(tau0, (gap - mg - closing(ctl, res, vid, lead)) / v) + RELAX_STEP)
             veh_api.setTau(vid, tau)
             veh_api.setMinGap(vid, mg)
             if tau >= ctl.tau and mg >= ctl.min_gap:
                 del ctl.relax[vid]
 
 
-def leader_gaps(ctl: Preemptive, rows: LaneRows) -> dict[str, float]:
-    """Bumper gap to the leader in its lane of every relaxed vehicle (the mainline lanes)."""
-    out: dict[str, float] = {}
+def leader_gaps(ctl: Preemptive, rows: LaneRows) -> dict[str, tuple[float, str]]:
+    """(bumper gap, leader) in its lane of every relaxed vehicle (the mainline lanes)."""
+    out: dict[str, tuple[float, str]] = {}
     for li in (1, 2):
         row = rows[li]
         for (xf, f), (xl, lead) in zip(row, row[1:], strict=False):
             if f in ctl.relax:
-                out[f] = xl - ctl.length[ctl.vtypes[lead]] - xf
+                out[f] = (xl - ctl.length[ctl.vtypes[lead]] - xf, lead)
     return out
+
+
+def closing(ctl: Preemptive, res: Results, vid: str, lead: str) -> float:
+    """IDM's dynamic term of its desired gap, v Δv / 2√(a b), for ``vid`` closing in on
+    ``lead`` (0 when not closing): a τ fitted to the gap alone left IDM braking at 5 m/s²
+    on a released vehicle 10.8 m behind its leader, closing at 1.6 m/s."""
+    v = res[vid][SPEED]
+    dv = v - res[lead][SPEED] if lead in res else 0.0
+    vt = ctl.vtypes[vid]
+    return max(0.0, v * dv / (2 * math.sqrt(ctl.accel[vt] * ctl.decel[vt])))

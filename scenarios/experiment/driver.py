@@ -9,9 +9,10 @@ Every step, before SUMO moves (``before_step``), on the last step's observations
    for the step of a change, in the target lane; a mover counts for its new followers):
    ``command_lane`` with the acceleration it is about to hold.  A braking answer is the
    response: it brakes at b_f for the step and its plan is handed back;
-3. a handed-back or released vehicle returns to SUMO's own driving only in Inv with
-   everyone ahead; otherwise it stays under the shield, braking at b_f, and is released
-   at the first step that finds it in Inv (``braking``).
+3. a handed-back or released vehicle leaves the shield only in Inv with everyone ahead
+   (``release``: a mainline vehicle to SUMO's own driving, a ramp vehicle to ``fallback``);
+   otherwise it stays under the shield, braking at b_f, and is released at the first step
+   that finds it in Inv (``braking``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from mergeproof.scenarios.experiment.bookkeeping import decide_ramp, merged, rel
 from mergeproof.scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
 from mergeproof.scenarios.experiment.shielding import Move, Shield
 from mergeproof.scenarios.experiment.stats import ControlStats
+from mergeproof.scenarios.experiment.waiting import step as wait_step
 from mergeproof.scenarios.experiment.waiting import wait
 from mergeproof.scenarios.network import Geometry, float_at_most
 from mergeproof.scenarios.replay import LC_MODE_DEFAULT, LC_MODE_PLAN, SPEED_MODE_DEFAULT, SPEED_MODE_PLAN
@@ -186,7 +188,7 @@ class Preemptive:
                 li, x = self.where(res, vid)
                 if self.shield.release_ok(vid, v, self.shield.ahead(self.rows, res, li, x, vid)):
                     self.braking.discard(vid)
-                    self.to_sumo(veh_api, vid, res, t)
+                    self.release(veh_api, vid, res, t)
                     continue
             veh_api.setSpeed(vid, max(0.0, v - self.decel[self.vtypes[vid]] * self.dt))
             self.stats.shield_brake_steps += 1
@@ -218,21 +220,32 @@ class Preemptive:
             ok = vid not in braked and self.shield.release_ok(
                 vid, res[vid][SPEED], self.shield.ahead(self.rows, res, li, x, vid))
             if ok:
-                self.to_sumo(veh_api, vid, res, t)
+                self.release(veh_api, vid, res, t)
             else:
                 if normal:
                     self.stats.intervene("release_held")
                 self.braking.add(vid)
         act.ids.clear()
 
+    def release(self, veh_api: Any, vid: str, res: Results, t: float) -> None:
+        """``vid`` leaves its plan or the shield: a mainline vehicle to SUMO's own driving,
+        a ramp vehicle to ``fallback`` from this step on (``waiting``, asked again in this
+        step's round) — under IDM one braked at 5.5 m/s² for the lane end 16 m ahead after
+        a merge refused at 11 m/s, and others up to 9 m/s² behind a ramp vehicle stopping."""
+        li, x = self.where(res, vid)
+        if li != 0:
+            self.to_sumo(veh_api, vid, res, t)
+            return
+        veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
+        self.waiting.add(vid)
+        wait_step(self, veh_api, vid, x, res[vid][SPEED])
+
     def to_sumo(self, veh_api: Any, vid: str, res: Results, t: float) -> None:
-        """Hand ``vid`` back to SUMO's own driving (IDM + LC2013)."""
-        on_ramp = self.where(res, vid)[0] == 0
+        """Hand mainline vehicle ``vid`` back to SUMO's own driving (IDM + LC2013)."""
         veh_api.setSpeed(vid, -1)
         veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
-        if not on_ramp:
-            relax(self, veh_api, vid, res, t)
-        veh_api.setLaneChangeMode(vid, LC_MODE_PLAN if on_ramp else LC_MODE_DEFAULT)
+        relax(self, veh_api, vid, res, t)
+        veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
 
     def adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int, release_at: float) -> Active:
         """Put ``p``'s vehicles under it until ``release_at``."""

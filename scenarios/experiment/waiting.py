@@ -29,7 +29,11 @@ def wait(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:
     for x_R, R in rows[0]:
         if R not in ctl.waiting or R in ctl.owner:
             continue
-        v_R = res[R][SPEED]
-        R_now = Vehicle(R, ctl.vtypes[R], "ramp", x_R, v_R)
-        traj = fallback_of(FLOAT, ctl.P, R_now, ctl.controller).vehicles[0].traj
-        veh_api.setSpeed(R, min(ctl.v_max, max(0.0, traj.speed(FLOAT, ctl.dt))))
+        step(ctl, veh_api, R, x_R, res[R][SPEED])
+
+
+def step(ctl: Preemptive, veh_api: Any, R: str, x_R: float, v_R: float) -> None:
+    """The speed ``fallback`` plans for ``R`` one step on from (x_R, v_R)."""
+    R_now = Vehicle(R, ctl.vtypes[R], "ramp", x_R, v_R)
+    traj = fallback_of(FLOAT, ctl.P, R_now, ctl.controller).vehicles[0].traj
+    veh_api.setSpeed(R, min(ctl.v_max, max(0.0, traj.speed(FLOAT, ctl.dt))))

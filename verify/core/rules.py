@@ -197,12 +197,23 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
         # Short tries of both slices before long ones: nlsat either refutes these at once
         # or runs to its limit, and which slice it refutes at once varies (measured over 8
         # shapes: 20% less solver work than a long try of the first slice first).
+        # A slice that answered sat answers sat again, whatever the budget: it is not
+        # retried (over the full proof, 2,000 such repeats, and no unsat ever came from the
+        # bare check's longer try, so it has none).
         k = 4 if room else 1
         cg = sl.case_guards() + g
         tries = ([([], 500, False)] if bare else []) + [(g, 100, True), (cg, 100 * k, True),
-                                                        (g, 500, True), (cg, 1_000 * k, True)]
-        if not any(facts.refute(checker, (sl.axioms_for(core + gs) if ax else []) + gs + sar.axioms, goal,
-                                ms=ms) == "unsat" for gs, ms, ax in tries):
+                                                        (cg, 1_000 * k, True)]
+        sat: set[int] = set()
+        for gs, ms, ax in tries:
+            if id(gs) in sat:
+                continue
+            r = facts.refute(checker, (sl.axioms_for(core + gs) if ax else []) + gs + sar.axioms, goal, ms=ms)
+            if r == "unsat":
+                break
+            if r == "sat":
+                sat.add(id(gs))
+        else:
             return "unknown", None
     return "unsat", None
 

@@ -46,6 +46,8 @@ class Exit:
 class SymArith:
     """z3-term arithmetic that records guards, axioms and side conditions."""
 
+    concrete = False
+
     def __init__(self, choices: list[bool], oracle: Oracle | None = None, tag: str = "",
                  exits: bool = True) -> None:
         self.choices = list(choices)
