@@ -22,6 +22,7 @@ from mergeproof.scenarios.reproduce_tables import (
     stops_table,
     total_delay_table,
 )
+from mergeproof.scenarios.reproduce_targets import targets
 
 FIGURES = ("Figures: `fig09-12_*.png` (time–position–speed, outer lane and ramp, seed 0),"
            " `fig13_mainline_speed.png`, `fig14_mainline_delay.png` (with the no-ramp floor).")
@@ -178,7 +179,7 @@ def _combos(rows: list[dict[str, Any]]) -> str:
 
 
 def readme(doc: dict[str, Any], wall_s: float) -> str:
-    lines = header(doc, wall_s) + main_table(doc) + findings(doc) + other_table(doc)
+    lines = header(doc, wall_s) + main_table(doc) + findings(doc) + targets(doc) + other_table(doc)
     lines += total_delay_table(doc) + safety_table(doc) + stops_table(doc) + merges_table(doc)
     lines += sensitivity_table(doc)
     lines += bookkeeping_table(doc) + shield_table(doc) + reasons_table(doc)
