@@ -229,8 +229,8 @@ class Preemptive:
 
     def release(self, veh_api: Any, vid: str, res: Results, t: float) -> None:
         """``vid`` leaves its plan or the shield: a mainline vehicle to SUMO's own driving,
-        a ramp vehicle to ``fallback`` from this step on (``waiting``, asked again in this
-        step's round) — under IDM one braked at 5.5 m/s² for the lane end 16 m ahead after
+        a ramp vehicle to ``fallback`` from this step on (``waiting``, until its next
+        decision) — under IDM one braked at 5.5 m/s² for the lane end 16 m ahead after
         a merge refused at 11 m/s, and others up to 9 m/s² behind a ramp vehicle stopping."""
         li, x = self.where(res, vid)
         if li != 0:
