@@ -218,3 +218,16 @@ def test_finish_refuses_an_unconfirmed_model() -> None:
     outside = dict(MERGES, **{"R.x": F(-500)})  # R upstream of the ramp: outside the domain
     f = finish("paper", outside, ("cav.ramp_adjust",), "lane.end", LANE_END, "sat", model_of(outside))
     assert f.status == "unknown"
+
+
+def test_recheck_finds_a_violation_whose_worst_instant_is_the_open_end() -> None:
+    """p held at 7 m/s closes on pm1 at 6 m/s (paper, cav.ramp_adjust): Room_ρ fails from
+    t ≈ 3.9 s on, and is worst at the check's open end t = 12 s.  Without the solver's t
+    (a scenario file) the re-check must still find a violating instant inside."""
+    values = {"pm1.x": F(62, 5), "pm1.v": F(6), "p.x": F(-13, 50), "p.v": F(7), "R.x": F(-8), "R.v": F(8)}
+    shape = shapes()[45]  # R=CAV p=CAV p-1=CAV
+    v = violation("paper", shape, values, Domain(), DEFAULT, ("cav.ramp_adjust",), "gap.continuous",
+                  "outer:p~pm1", "braking")
+    assert v.confirmed and "Room_rho short" in v.note, v.note
+    t = float(v.note.rpartition("t = ")[2].split()[0])
+    assert 3.9 <= t < 12.0

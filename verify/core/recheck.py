@@ -91,7 +91,11 @@ def failing_instant(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, ch
     """The earliest instant of a timed check at which it fails exactly, or None, among the
     closed-form candidates: the interval's start, ``t_hint`` (the solver's own t), and for
     either order of the pair the worst instants — of the gap (constant model) or of the
-    two quadratics of Room_ρ on every piece pair (braking model)."""
+    two quadratics of Room_ρ on every piece pair (braking model).  On an interval open at
+    hi the worst instant may be hi itself, outside it: if the check fails at hi, instants
+    approaching hi from the last candidate are tried too (the check is continuous in t, so
+    one close enough fails as well) — without them a file without the model's t (a
+    closing gap, the minimum at the horizon) had no violating instant."""
     lo, hi = chk.interval  # type: ignore[misc]
     if hi is not None and not (ar.le(lo, hi) if chk.closed else ar.lt(lo, hi)):
         return None
@@ -108,10 +112,22 @@ def failing_instant(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, ch
     def inside(t: Num) -> bool:
         return ar.le(lo, t) and (hi is None or (ar.le(t, hi) if chk.closed else ar.lt(t, hi)))
 
-    for t in sorted({t for t in ts if inside(t)}, key=lambda t: t.mid()):
+    cands = sorted({t for t in ts if inside(t)}, key=lambda t: t.mid())
+    for t in cands:
         if not chk.holds(ar, t):
             return t
+    if hi is None or chk.closed or not cands or chk.holds(ar, hi):
+        return None
+    last = cands[-1]
+    for k in range(1, APPROACH + 1):
+        t = hi - (hi - last) * ar.num(Fraction(1, 2**k))
+        if inside(t) and not chk.holds(ar, t):
+            return t
     return None
+
+
+#: How many halvings ``failing_instant`` makes from its last candidate towards an open end.
+APPROACH = 40
 
 
 def room_instants(ar: ExactArith, P: Params, lead: VehiclePlan, follow: VehiclePlan, L: Num, lo: Num,
