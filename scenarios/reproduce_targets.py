@@ -107,7 +107,7 @@ def _ramp_mechanism(low: list[dict[str, Any]], P: Params) -> str:
            if top else "")
     return (f"- **Ramp delay.** {'; '.join(parts)}. From rest, R needs a bumper gap of {gaps} ahead"
             f" of a CAV follower at {fmt(v, 1)} m/s (`stops.takeable`): far more than the mean"
-            f" spacing, so a queue that forms is served slower than ramp vehicles arrive{why}.")
+            f" spacing{why}.")
 
 
 def _cost(doc: dict[str, Any], rows: list[dict[str, Any]], out: list[str]) -> list[str]:
@@ -124,11 +124,12 @@ def _cost(doc: dict[str, Any], rows: list[dict[str, Any]], out: list[str]) -> li
     out.append(_row(f"controlled run ≤ {RATIO:g}× the uncontrolled one", f"{fmt(ratio, 1)}×"
                     f" ({fmt(pre, 1)} / {fmt(none, 1)} s per run)", ratio <= RATIO))
     if ratio > RATIO or (wall is not None and wall > FULL_RUN_S):
+        # Over every seed of the main table (the rows sum them), with and without the ssm
+        # device: the run times above leave the ssm runs out, so no per-decision cost is
+        # derived from the two.
         decisions = sum(r["control"]["decisions"] for r in rows) / max(doc["seeds"] * len(rows), 1)
-        ms = 1000.0 * (pre - none) / max(decisions, 1.0)
-        missed.append(f"- **Cost.** A preemptive run makes {fmt(decisions, 0)} decisions on average, each"
-                      f" a whole-state `plan()` over floats (every candidate's and every gap's plan"
-                      f" checked against every vehicle of the state): {fmt(ms, 1)} ms per decision"
-                      f" beyond the uncontrolled run's cost, in Python, against SUMO's"
-                      f" {fmt(none, 1)} s for the whole uncontrolled run.")
+        missed.append(f"- **Cost.** A preemptive run of the main table makes {fmt(decisions, 0)} decisions"
+                      " on average, each a whole-state `plan()` over floats in Python (every"
+                      " candidate's and every gap's plan checked against every vehicle of the state),"
+                      f" where SUMO alone runs the uncontrolled run in {fmt(none, 1)} s.")
     return missed

@@ -56,4 +56,4 @@ def test_each_missed_target_is_named_with_its_mechanism() -> None:
     assert "`cav.ramp_adjust: lane.end` (7 of 7)" in text
     assert "0.7 s per such vehicle" in text and "come and go between two decisions" in text
     assert "1000/300: 3 (up to 5.0 m/s²)" in text
-    assert "10.0× (40.0 / 4.0 s per run)" in text and "300 decisions on average" in text
+    assert "10.0× (40.0 / 4.0 s per run)" in text and "makes 300 decisions on average" in text

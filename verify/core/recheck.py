@@ -86,6 +86,10 @@ def _timed(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, chk: Check,
     return Verdict(True, float(P.S_safe) - worst, f"gap {worst:.4f} m at t = {float(t):.3f} s")
 
 
+#: How many halvings ``failing_instant`` makes from its last candidate towards an open end.
+APPROACH = 40
+
+
 def failing_instant(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, chk: Check,
                     t_hint: Fraction | None = None) -> Num | None:
     """The earliest instant of a timed check at which it fails exactly, or None, among the
@@ -125,9 +129,6 @@ def failing_instant(ar: ExactArith, P: Params, phys: Plan, nb: Neighbourhood, ch
             return t
     return None
 
-
-#: How many halvings ``failing_instant`` makes from its last candidate towards an open end.
-APPROACH = 40
 
 
 def room_instants(ar: ExactArith, P: Params, lead: VehiclePlan, follow: VehiclePlan, L: Num, lo: Num,
