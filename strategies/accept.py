@@ -25,8 +25,11 @@ with its whole body on the acceleration lane (x_merge ≥ L_R) at a speed Eq (15
   lane, e.g. by the shield): it merges at the highest speed from which it could still
   stop before L_b after a refused entry (Eq (14) solved for v), below v_min;
 * ``match`` (the gap's second try, ``state.gaps``): t_s = t_r^normal, and R merges at
-  v_merge = v* — at t_r if x ≥ L_R by then, else on reaching L_R.  Merging near the
-  leader's speed needs a far smaller gap than merging at v_min into faster traffic.
+  v_merge = v* — at t_r if x ≥ L_R by then, else on reaching L_R; or, where v* is past
+  the lane end's reach (Ref-19: a truck needs 141 m to go from v_min to 26.5 m/s), on
+  reaching the highest speed it can still stop from before L_b (``top_speed``), moving
+  on to v* after.  Merging near the leader's speed needs a far smaller gap than merging
+  at v_min into faster traffic: the follower's Room_ρ falls with v_f² − v_merge².
 
 The gap is accepted only if reference's checks hold against both neighbours exactly as
 against any other vehicle outside a plan (``safety.traffic_pair``: the gap at the check
@@ -77,7 +80,13 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
         else:
             a, t_r = -a_R, t_n + ar.div(R.v - v_star, a_R, "(13)")
         x_r = x_start + ar.div(v_star * v_star - R.v * R.v, 2 * a, "(14)")
-        if ar.decide(ar.le(L, x_r), "accept.on_at_vstar"):
+        v_top = top_speed(x, R, x_start)
+        if ar.decide(ar.and_(ar.lt(R.v, v_top), ar.lt(v_top, v_star)), "accept.capped"):
+            # Ref-19: v* lies beyond the lane end's reach; R merges on reaching the
+            # highest speed that still leaves it the room to stop, and moves on to v*.
+            t_m, v_m = t_n + ar.div(v_top - R.v, a_R, "(13)"), v_top
+            x_m = x_start + ar.div(v_top * v_top - R.v * R.v, 2 * a_R, "(14)")
+        elif ar.decide(ar.le(L, x_r), "accept.on_at_vstar"):
             t_m, x_m = t_r, x_r
         else:
             t_m, x_m = t_r + ar.div(L - x_r, v_star, "accept"), L
@@ -109,14 +118,9 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
         x_v = x_start + ar.div(v_min * v_min - R.v * R.v, 2 * a_R, "(14)")
         x_r = x_start + ar.div(v_star * v_star - R.v * R.v, 2 * a_R, "(14)")
         if ar.decide(floor_waived(ar, P, R.vtype, R.x, R.v), "accept.restart"):
-            # Ref-17: v_min is out of reach; R merges at the highest speed v from which it
-            # can still stop before L_b (less plan_margin) after a refused entry:
-            # x_start + (v² − v_0²)/2A_R + v ρ + v²/2b_R = L_b − margin, Eq (14) solved.
-            rho, b_R = x.c(P.step), x.c(P.types[R.vtype].decel)
-            c2 = ar.div(x.c(1), 2 * a_R, "accept") + ar.div(x.c(1), 2 * b_R, "accept")
-            D = x.c(P.L_b - P.plan_margin) - x_start + ar.div(R.v * R.v, 2 * a_R, "(14)")
-            x.require(ar.lt(zero, D), "room to merge before L_b")
-            v_m = ar.div(ar.sqrt(rho * rho + 4 * c2 * D, "accept") - rho, 2 * c2, "accept")
+            # Ref-17: v_min is out of reach; R merges at the highest speed from which it
+            # can still stop before L_b after a refused entry (``top_speed``).
+            v_m = top_speed(x, R, x_start)
             x.require(ar.lt(R.v, v_m), "R speeds up to its merge")
             t_m = t_n + ar.div(v_m - R.v, a_R, "(13)")
             x_m = x_start + ar.div(v_m * v_m - R.v * R.v, 2 * a_R, "(14)")
@@ -143,6 +147,20 @@ def accept(x: Ctx, nb: Neighbourhood) -> Plan:
         for name, cond in traffic_pair(ar, P, plan, ahead, behind, "outer", H, vp):
             x.require(cond, PLAN_CHECK + name)
     return plan
+
+
+def top_speed(x: Ctx, R: Vehicle, x_start: Num) -> Num:
+    """The highest speed v R can merge at, speeding up at A_R from v_0 at ``x_start``,
+    and still stop before L_b (less ``plan_margin``) after a refused entry (Ref-14):
+    x_start + (v² − v_0²)/2A_R + v ρ + v²/2b_R = L_b − margin, Eq (14) solved for v.
+    Raises ``cases.Infeasible`` if R has no such room at all."""
+    ar, P = x.ar, x.P
+    a_R = x.accel(R)
+    rho, b_R = x.c(P.step), x.c(P.types[R.vtype].decel)
+    c2 = ar.div(x.c(1), 2 * a_R, "accept") + ar.div(x.c(1), 2 * b_R, "accept")
+    D = x.c(P.L_b - P.plan_margin) - x_start + ar.div(R.v * R.v, 2 * a_R, "(14)")
+    x.require(ar.lt(x.c(0), D), "room to merge before L_b")
+    return ar.div(ar.sqrt(rho * rho + 4 * c2 * D, "accept") - rho, 2 * c2, "accept")
 
 
 def approach(x: Ctx, R: Vehicle) -> tuple[Vehicle, Num, tuple[tuple[Num, Num], ...], Num]:
@@ -172,11 +190,11 @@ def approach(x: Ctx, R: Vehicle) -> tuple[Vehicle, Num, tuple[tuple[Num, Num], .
 
 @functools.lru_cache(maxsize=256)
 def wait_at(P: Params, vtype: str) -> Fraction:
-    """Where ``fallback`` lets R of this type come to rest: ``P.fallback_stop`` before the
-    last point from which gap.accept can still start from rest — reach v_min at A_R
-    (v_min²/2A_R, Eq (14)) and keep the lane-end check's room to stop after a refused
-    entry (v_min ρ + v_min²/2b_R).  CAV 101.9 m, CAT 61.0 m with the defaults; resting at
-    L_b − fallback_stop, as before, left a waiting R no merge it could ever make."""
-    t = P.types[vtype]
-    run = P.v_min * P.v_min / (2 * t.accel) + P.v_min * P.step + P.v_min * P.v_min / (2 * t.decel)
-    return P.L_b - P.fallback_stop - run
+    """Where ``fallback`` lets R of this type come to rest: its tail ``P.fallback_stop``
+    into the acceleration lane (CAV 10 m, CAT 12 m with the defaults), so that from rest
+    it has nearly the whole lane to speed up before it merges (the ``match`` try's
+    ``top_speed``: a CAV 24.5 m/s, a CAT 20.1 m/s).  Ref-19: resting at the last point
+    from which it could still reach v_min (CAV 101.9 m, CAT 61.0 m), as before, left it
+    merging at v_min in front of 26.5 m/s traffic, which needs a 56 m (CAV) to 90 m
+    (CAT) gap at the right place; the ramp queued behind it for minutes."""
+    return P.types[vtype].length + P.fallback_stop

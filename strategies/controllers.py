@@ -94,12 +94,14 @@ def decide(ar: Arith, P: Params, nb: Neighbourhood, controller: str | Controller
 
 
 def fallback(ar: Arith, P: Params, R: Vehicle, controller: str = "reference") -> Plan:
-    """``fallback``: R never forces its way in.  It drives on to rest where gap.accept
-    can still start from rest (``accept.wait_at``), at the comfortable rate
+    """``fallback``: R never forces its way in.  It drives on to rest at the start of the
+    acceleration lane (x_stop = ``accept.wait_at``), at the comfortable rate
     b = ``P.fallback_decel``: slower than v_top it speeds up at b to v_top and cruises
     (a queue that stopped it upstream lets it roll on), else it keeps its speed; then it
     brakes at b so as to rest at x_stop (harder, up to its maximum, if it is already too
-    close).  It is re-planned later: the replay and the experiment ask again every second.
+    close).  Past x_stop it brakes at b, or harder if it must, to rest before
+    L_b − ``P.fallback_stop``.  It is re-planned later: the replay and the experiment ask
+    again every second.
 
     With d = x_stop − x_R and X = b d + v_0²/2 (speeding up from v_0 and braking at b
     meet at v_p² = X, Eq (14) both ways), v_top = min(v_ramp, X / v_ramp): then
@@ -122,11 +124,19 @@ def fallback(ar: Arith, P: Params, R: Vehicle, controller: str = "reference") ->
             cruise = room - (v_top * v_top - R.v * R.v) * c - v_top * v_top * c
             t_2 = t_1 + ar.div(cruise, v_top, "fallback")
             segs = ((zero, b), (t_1, zero), (t_2, -b), (t_2 + ar.div(v_top, b, "fallback"), zero))
-    else:  # too close to rest at x_stop comfortably
+    elif ar.decide(ar.lt(zero, R.v), "fallback.braking"):  # too close to rest at x_stop comfortably
         b_max = ar.num(P.types[R.vtype].decel)
-        b_c = ar.min(ar.div(R.v * R.v, 2 * room, "fallback"), b_max) if ar.decide(
-            ar.lt(zero, room), "fallback.ahead") else b_max
+        if ar.decide(ar.lt(zero, room), "fallback.ahead"):
+            b_c = ar.min(ar.div(R.v * R.v, 2 * room, "fallback"), b_max)
+        else:
+            # Past x_stop (a plan handed back on the lane): at b if it can rest before
+            # L_b − fallback_stop, else at what that takes, up to its maximum.
+            end = ar.num(P.L_b - P.fallback_stop) - R.x
+            b_c = ar.min(ar.max(b, ar.div(R.v * R.v, 2 * end, "fallback")), b_max) if ar.decide(
+                ar.lt(zero, end), "fallback.lane_left") else b_max
         segs = ((zero, -b_c), (ar.div(R.v, b_c, "fallback"), zero))
+    else:  # at rest past x_stop
+        segs = ((zero, zero),)
     traj = Trajectory(R.x, R.v, segs)
     return Plan(controller, ("fallback",), True, (VehiclePlan(R.id, R.vtype, "ramp", traj),),
                 order={"ramp": (R.id,)})

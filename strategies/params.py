@@ -68,10 +68,10 @@ class Params:
     # 1 m/s faster than R's final speed eats 30 m of a gap no IDM driver would let close,
     # and the ramp starved (DEVIATIONS Ref-11).
     plan_hold: F = F(10)
-    # ``fallback``: R brakes at this comfortable rate to rest ``fallback_stop`` m before the
-    # last point from which gap.accept can start from rest (``strategies.accept.wait_at``).
+    # ``fallback``: R brakes at this comfortable rate to rest with its tail ``fallback_stop``
+    # m into the acceleration lane (``strategies.accept.wait_at``).
     fallback_decel: F = F(1)
-    fallback_stop: F = F(10)
+    fallback_stop: F = F(5)
     types: dict[str, VehicleType] = field(default_factory=lambda: dict(TYPES))
 
     def __hash__(self) -> int:

@@ -13,6 +13,9 @@ Every step, before SUMO moves (``before_step``), on the last step's observations
    (``release``: a mainline vehicle to SUMO's own driving, a ramp vehicle to ``fallback``);
    otherwise it stays under the shield, braking at b_f, and is released at the first step
    that finds it in Inv (``braking``).
+
+Inside the zone no vehicle changes lanes on its own (``bookkeeping.hold_lanes``): the
+lane changes there are the plans'.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from mergeproof.scenarios.experiment.bookkeeping import decide_ramp, merged, relax, relax_gaps
+from mergeproof.scenarios.experiment.bookkeeping import decide_ramp, hold_lanes, merged, relax, relax_gaps
 from mergeproof.scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
 from mergeproof.scenarios.experiment.shielding import Move, Shield
 from mergeproof.scenarios.experiment.stats import ControlStats
@@ -72,6 +75,7 @@ class Preemptive:
         self.merging: dict[str, str] = {}  # ramp vehicle under a plan -> its case path
         self.ramp_ids: set[str] = set()  # ramp vehicles not yet merged
         self.relax: dict[str, tuple[float, float, float]] = {}  # vid -> (t0, tau0, minGap0)
+        self.held: set[str] = set()  # kept in their lanes by the roadside unit (``hold_lanes``)
         self.stats = ControlStats()
         self.domain_time = 0.0  # s spent in ``in_domain`` (not part of the deterministic summary)
 
@@ -110,8 +114,10 @@ class Preemptive:
         return {"kind": kind, "collider_plan": plans[0], "victim_plan": plans[1]}
 
     def departed(self, veh_api: Any, vid: str) -> None:
+        """Every vehicle is held in its lane from its departure (``bookkeeping.hold_lanes``)."""
+        veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
+        self.held.add(vid)
         if vid.startswith("r"):
-            veh_api.setLaneChangeMode(vid, LC_MODE_PLAN)
             self.ramp_ids.add(vid)
 
     # -- before every step: the shield ----------------------------------------------------
@@ -245,7 +251,8 @@ class Preemptive:
         veh_api.setSpeed(vid, -1)
         veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
         relax(self, veh_api, vid, res, t)
-        veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
+        if vid not in self.held:
+            veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
 
     def adopt(self, veh_api: Any, p: Plan, R: str, t: float, k: int, release_at: float) -> Active:
         """Put ``p``'s vehicles under it until ``release_at``."""
@@ -300,6 +307,7 @@ class Preemptive:
         for act in [a for a in self.active if t + 1e-9 >= a.release_at or not a.ids]:
             self.end_plan(veh_api, act, res, t, normal=True)
         merged(self, veh_api, res, rows)
+        hold_lanes(self, veh_api, rows)
         decide_ramp(self, veh_api, t, k, res, rows)
         wait(self, veh_api, res, rows)
         relax_gaps(self, veh_api, t, k, res, rows)
