@@ -9,8 +9,8 @@ trajectory and lanes until its release — the same closed-form pair check, soun
 the same pair lemma (``verify.core.pair``), as against traffic at constant speed.  So
 two plans running side by side are held to the standard of one, and no other rule
 decides who merges: a ramp vehicle without a plan follows ``fallback``, which rests it
-where ``gap.accept`` can still start (``accept.wait_at``), so none is ever slowed
-below what a later decision needs.
+at the start of the acceleration lane (``accept.wait_at``), so that a later
+``gap.accept`` has the whole lane to speed it up to the speed it merges at.
 """
 
 from __future__ import annotations

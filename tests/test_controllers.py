@@ -197,13 +197,15 @@ def test_fallback_comes_to_rest_before_lane_end(vtype: str, x: F, v: F) -> None:
     pl = fallback(EX, P, Vehicle("R", vtype, "ramp", x, v))
     assert pl.path == ("fallback",) and pl.feasible
     x_rest, decel = rest_point(pl)
-    b_max, stop = P.types[vtype].decel, wait_at(P, vtype)
+    b_max, stop, end = P.types[vtype].decel, wait_at(P, vtype), P.L_b - P.fallback_stop
     assert 0 < decel <= b_max
-    if x + v * v / (2 * b_max) <= stop:
-        assert x_rest == stop  # where gap.accept can still start from rest
+    if x >= stop:  # past the lane start already (a plan handed back): on before L_b
+        assert decel == max(P.fallback_decel, v * v / (2 * (end - x))) and x_rest <= end
+    elif x + v * v / (2 * b_max) <= stop:
+        assert x_rest == stop  # at the lane start, the whole lane ahead for gap.accept
     else:
         assert decel == b_max and x_rest == x + v * v / (2 * b_max)  # already too close
-    if x + v * v / (2 * P.fallback_decel) <= stop:
+    if x + v * v / (2 * P.fallback_decel) <= max(stop, end if x >= stop else stop):
         assert decel == P.fallback_decel  # comfortable when there is room
     assert failing(EX, P, pl) == []
 
@@ -217,7 +219,9 @@ def test_a_waiting_ramp_vehicle_can_still_merge() -> None:
         assert pl.merge_x.hi + P.v_min * P.step + P.v_min ** 2 / (2 * P.types[vtype].decel) <= P.L_b
         # Past that point Eq (15)'s v_min is out of reach (Ref-17): R restarts below v_min,
         # still able to stop before L_b after a refused entry; at the very end it cannot.
-        late = Vehicle("R", vtype, "ramp", wait_at(P, vtype) + P.fallback_stop + 1, F(0))
+        t = P.types[vtype]
+        reach = P.L_b - (P.v_min ** 2 / (2 * t.accel) + P.v_min * P.step + P.v_min ** 2 / (2 * t.decel))
+        late = Vehicle("R", vtype, "ramp", reach + 1, F(0))
         assert floor_waived(EX, P, vtype, late.x, late.v)
         pl = plan(MergeState(late, (), ()), "reference", P, EX)
         assert pl.path == ("gap.accept",) and EX.lt(pl.v_merge, EX.num(P.v_min))

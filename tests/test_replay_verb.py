@@ -102,7 +102,7 @@ def _main(argv: list[str]) -> int:
 
 
 def _short_horizon(tmp_path: Path) -> Path:
-    """fallback.json cut at 3 s: R has its plan from t = 1 s but merges only at 10.6 s."""
+    """fallback.json cut at 3 s: R has its plan from t = 1 s but merges only at 8.8 s."""
     import json
 
     doc = json.loads(FALLBACK_FILE.read_text())
@@ -138,7 +138,7 @@ def test_text_says_why_r_did_not_merge_and_explain_lists_every_decision(
     assert _main(["replay", "--explain", str(short)]) == 1
     out = capsys.readouterr().out.splitlines()
     reason = next(ln for ln in out if ln.startswith("    no merge: "))
-    assert "the last plan merges at t = 10.57 s, after the horizon (3 s)" in reason
+    assert "the last plan merges at t = 8.79 s, after the horizon (3 s)" in reason
     assert "at the horizon it is in the ramp lane at x = " in reason
     trace = out[out.index("    decisions (2):") + 1:][:2]
     assert trace[0].startswith("      t = 0.00 s  R  fallback  (no adoptable plan")

@@ -20,6 +20,11 @@ paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
   its lane changes on the predicted state (``rejected_gate``, ``decide.gates_ok``); no
   mainline vehicle is slowed below v_min (``rejected_slow``); it ends within
   ``MAX_PLAN_TIME`` (``rejected_long``); at most ``MAX_CANDIDATES`` candidates.
+* Lanes held in the zone: no vehicle changes lanes on its own before ``MAIN_ZONE_HI``
+  (lane-change mode 0 from its departure; LC2013's again past it,
+  ``bookkeeping.hold_lanes``).  The lane changes in the zone are the plans' (the lc.*
+  cases), as the proofs' traffic models have it (SPEC §7: traffic outside a plan keeps
+  its lane); LC2013's keep-right changes had filled the gaps plans merged into.
 * A plan is followed exactly by its vehicles (speed mode 32, lane-change mode 0,
   ``setSpeed`` each step from per-step samples, lane changes at the planned instants with
   the replay's ``moveTo`` fix) until its release (``strategies.zone.release``): its
@@ -29,7 +34,7 @@ paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
   monitored against every vehicle ahead in its lane; a braking answer brakes it at b_f and
   hands the plan back; planned lane changes are made only under the shield's entry
   conditions; a vehicle leaves the shield only in Inv with everyone ahead, else it brakes
-  under it until it is — a mainline vehicle to IDM + LC2013, a ramp vehicle to ``fallback``
+  under it until it is — a mainline vehicle to IDM (+ LC2013 past the zone), a ramp vehicle to ``fallback``
   (IDM braked ramp vehicles beyond Table 1 decel for the lane end or a ramp vehicle
   stopping ahead).  Interventions are counted by reason (``shield``,
   ``stats.SHIELD_REASONS``).  Released vehicles closer than IDM's desired gap, or closing

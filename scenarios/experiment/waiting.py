@@ -2,8 +2,8 @@
 
 Every step, a waiting R (in no plan: its last decision fell back, or an unplanned ramp
 vehicle is ahead of it) is commanded the speed ``strategies.controllers.fallback`` plans
-for it one step on from its present state: it keeps its speed, then brakes to rest where
-``gap.accept`` can still start from rest (``strategies.accept.wait_at``).  SUMO's
+for it one step on from its present state: it keeps its speed, then brakes to rest at
+the start of the acceleration lane (``strategies.accept.wait_at``).  SUMO's
 default speed mode stays on for it, so its safe speed behind a ramp vehicle ahead can
 only make it slower — more conservative than the plan, never faster.  It never changes
 lanes on its own (lane-change mode 0): every merge is a decision of ``reference``
