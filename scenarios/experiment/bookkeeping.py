@@ -67,20 +67,27 @@ def merged(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:
 def hold_lanes(ctl: Preemptive, veh_api: Any, rows: LaneRows) -> None:
     """The roadside unit keeps every vehicle in its lane up to ``MAIN_ZONE_HI``, the end
     of its zone; past it SUMO's own lane changing (LC2013) takes over, unless a plan
-    still controls the vehicle (``driver.Preemptive.to_sumo`` hands it over then).
+    still controls the vehicle (``driver.Preemptive.to_sumo`` hands it over then).  A
+    held vehicle found in another mainline lane than at the last step on no plan is
+    counted (``zone_lane_changes``: 0 by construction, measured as ``unplanned_merges``).
 
     Why: the proofs' traffic models keep traffic outside a plan in its lane (SPEC §7),
     and LC2013 does not: its keep-right changes filled the very gaps the plans merged
     into.  At 1000/500, seed 0, 300 s measured: 24 plans handed back and a ramp delay
     of 198.5 s with LC2013 in the zone, 18 and 4.3 s with the lanes held."""
     for li in (1, 2):
-        for x, vid in reversed(rows[li]):
-            if x <= MAIN_ZONE_HI:
-                break
-            if vid in ctl.held:
+        for x, vid in rows[li]:
+            if vid not in ctl.held:
+                continue
+            if x > MAIN_ZONE_HI:
                 ctl.held.discard(vid)
+                ctl.lane_of.pop(vid, None)
                 if vid not in ctl.owner:
                     veh_api.setLaneChangeMode(vid, LC_MODE_DEFAULT)
+                continue
+            if ctl.lane_of.get(vid, li) != li and vid not in ctl.owner:
+                ctl.stats.zone_lane_changes += 1
+            ctl.lane_of[vid] = li
 
 
 def relax(ctl: Preemptive, veh_api: Any, vid: str, res: Results, t: float) -> None:

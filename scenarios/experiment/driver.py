@@ -76,6 +76,7 @@ class Preemptive:
         self.ramp_ids: set[str] = set()  # ramp vehicles not yet merged
         self.relax: dict[str, tuple[float, float, float]] = {}  # vid -> (t0, tau0, minGap0)
         self.held: set[str] = set()  # kept in their lanes by the roadside unit (``hold_lanes``)
+        self.lane_of: dict[str, int] = {}  # the mainline lane of each held vehicle at the last step
         self.stats = ControlStats()
         self.domain_time = 0.0  # s spent in ``in_domain`` (not part of the deterministic summary)
 

@@ -37,6 +37,7 @@ class ControlStats:
     lane_failures: int = 0
     merged_plan: int = 0  # ramp vehicles that entered the outer lane on a plan
     unplanned_merges: int = 0  # ramp vehicles that left the ramp lane on no plan (SPEC §3 merge.proved: 0)
+    zone_lane_changes: int = 0  # mainline lane changes on no plan inside the zone (held lanes: 0)
     ramp_vehicles_fallback: int = 0  # ramp vehicles that had at least one fallback
     max_divergence_m: float = 0.0
     shield: Counter[str] = field(default_factory=Counter)  # interventions by reason
