@@ -142,6 +142,9 @@ CONTROLLER: tuple[Mutant, ...] = (
     Mutant("accept.merge_at_lane_start",
            (_e(A, "accept", "sub", old="t_n + ar.div(v_min - R.v, a_R, '(13)')", new="t_n"),),
            (63,), "gap.accept merges on reaching the lane, at any speed", "speed: v_merge below v_min"),
+    _nocheck("accept.top_speed_past_lane_end",
+             _e(A, "top_speed", "sub", old="x.c(P.L_b - P.plan_margin)", new="x.c(P.L_b + 20)"), (63,),
+             "gap.accept's top speed (Ref-17, Ref-19) leaves no room to stop before L_b", "lane.end"),
     # ---- the case logic (cases.py) not masked by the plan check -------------------------
     Mutant("ramp.drop_require_vp_gt_v0", (_e(C, "ramp_adjust", "drop", old="x.require(ar.lt(v0, v_R)"),),
            (0,), "ramp_adjust without Ref-8's v_p > v0", "defined (division by zero in Eq (24))"),
