@@ -73,8 +73,9 @@ def hold_lanes(ctl: Preemptive, veh_api: Any, rows: LaneRows) -> None:
 
     Why: the proofs' traffic models keep traffic outside a plan in its lane (SPEC §7),
     and LC2013 does not: its keep-right changes filled the very gaps the plans merged
-    into.  At 1000/500, seed 0, 300 s measured: 24 plans handed back and a ramp delay
-    of 198.5 s with LC2013 in the zone, 18 and 4.3 s with the lanes held."""
+    into.  At 1000/500, seed 0, 300 s measured, with the controller before Ref-19: 24
+    plans handed back and a ramp delay of 198.5 s with LC2013 in the zone, 18 and 4.3 s
+    with the lanes held (none: 4.3 s)."""
     for li in (1, 2):
         for x, vid in rows[li]:
             if vid not in ctl.held:
