@@ -43,8 +43,8 @@ def _res(x_R: float, v_R: float, x_l: float, v_l: float, x_f: float, v_f: float)
 
 
 def test_a_waiting_ramp_vehicle_follows_fallback() -> None:
-    # R on the acceleration lane, in no plan: commanded fallback's speed one step on (it
-    # brakes to rest where gap.accept can still start); a ramp vehicle under a plan is not.
+    # R on the acceleration lane, in no plan: commanded fallback's speed one step on (past
+    # the lane start it brakes to rest before the lane end); a ramp vehicle under a plan is not.
     ctl, _ = _ctl()
     api = _Api()
     res = _res(60.0, 16.0, 140.0, 25.0, 20.0, 25.0)
@@ -74,3 +74,20 @@ def test_a_released_ramp_vehicle_follows_fallback_and_a_mainline_one_idm() -> No
     assert ("setSpeed", "R", -1) not in api.calls and 12.0 - v_next <= 4.5 * 0.1 + 1e-9
     ctl.release(api, "f", res, 10.0)
     assert ("setSpeed", "f", -1) in api.calls and "f" not in ctl.waiting
+
+
+def test_a_waiting_ramp_vehicle_is_under_the_shield() -> None:
+    # Two ramp vehicles handed back at speed near the lane end: fallback alone brakes the
+    # second at 3.1 m/s², for the lane end; with the first at rest 20 m ahead the shield's
+    # monitor brakes it at b_f (4.5 m/s² for a CAV) from this step on.
+    ctl, _ = _ctl()
+    ctl.vtypes["Q"] = "CAV"
+    res = _res(101.0, 24.0, 140.0, 25.0, 20.0, 25.0)
+    res["Q"] = {LANE: "merge_0", POS: 125.0, SPEED: 0.0}
+    ctl.waiting.update({"R", "Q"})
+    api = _Api()
+    wait(ctl, api, res, lanes(res, ctl.lane_map))
+    v_R = dict((c[1], c[2]) for c in api.calls if c[0] == "setSpeed")["R"]
+    fb = fallback(FLOAT, DEFAULT, Vehicle("R", "CAV", "ramp", 101.0, 24.0)).vehicles[0].traj.speed(FLOAT, 0.1)
+    assert abs(v_R - (24.0 - 4.5 * 0.1)) < 1e-9 and v_R < fb
+    assert ctl.stats.fallback_shield_steps == 1

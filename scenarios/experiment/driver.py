@@ -245,7 +245,7 @@ class Preemptive:
             return
         veh_api.setSpeedMode(vid, SPEED_MODE_DEFAULT)
         self.waiting.add(vid)
-        wait_step(self, veh_api, vid, x, res[vid][SPEED])
+        wait_step(self, veh_api, vid, x, res, self.rows)
 
     def to_sumo(self, veh_api: Any, vid: str, res: Results, t: float) -> None:
         """Hand mainline vehicle ``vid`` back to SUMO's own driving (IDM + LC2013)."""

@@ -34,6 +34,7 @@ class ControlStats:
     relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
     handed_back: int = 0  # plans the shield handed back (``shield`` counts per vehicle, so ≥ this)
     shield_brake_steps: int = 0  # vehicle-steps braked at b_f by the shield
+    fallback_shield_steps: int = 0  # vehicle-steps a waiting ramp vehicle braked at b_f (shield)
     lane_failures: int = 0
     merged_plan: int = 0  # ramp vehicles that entered the outer lane on a plan
     unplanned_merges: int = 0  # ramp vehicles that left the ramp lane on no plan (SPEC §3 merge.proved: 0)

@@ -5,7 +5,8 @@ vehicle is ahead of it) is commanded the speed ``strategies.controllers.fallback
 for it one step on from its present state: it keeps its speed, then brakes to rest at
 the start of the acceleration lane (``strategies.accept.wait_at``).  SUMO's
 default speed mode stays on for it, so its safe speed behind a ramp vehicle ahead can
-only make it slower — more conservative than the plan, never faster.  It never changes
+only make it slower — more conservative than the plan, never faster — and the proved
+shield monitors it as it does a planned vehicle.  It never changes
 lanes on its own (lane-change mode 0): every merge is a decision of ``reference``
 (SPEC §3 ``merge.proved``), asked again every second.
 """
@@ -29,11 +30,24 @@ def wait(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:
     for x_R, R in rows[0]:
         if R not in ctl.waiting or R in ctl.owner:
             continue
-        step(ctl, veh_api, R, x_R, res[R][SPEED])
+        step(ctl, veh_api, R, x_R, res, rows)
 
 
-def step(ctl: Preemptive, veh_api: Any, R: str, x_R: float, v_R: float) -> None:
-    """The speed ``fallback`` plans for ``R`` one step on from (x_R, v_R)."""
+def step(ctl: Preemptive, veh_api: Any, R: str, x_R: float, res: Results, rows: LaneRows) -> None:
+    """The speed ``fallback`` plans for ``R`` one step on from (x_R, v_R), under the
+    shield's monitor against every vehicle ahead in the ramp lane, as a planned vehicle
+    is (``command_lane``): a braking answer brakes it at b_f for the step
+    (``fallback_shield_steps``).  Why: two ramp vehicles handed back on the lane at
+    24 m/s both braked for the lane end (1400/500, seed 1); fallback's rate (3.1 m/s²)
+    is not the shield's response, and SUMO's safe speed, capped at the type's decel,
+    left the second 0.14 m into the first."""
+    v_R = res[R][SPEED]
     R_now = Vehicle(R, ctl.vtypes[R], "ramp", x_R, v_R)
     traj = fallback_of(FLOAT, ctl.P, R_now, ctl.controller).vehicles[0].traj
-    veh_api.setSpeed(R, min(ctl.v_max, max(0.0, traj.speed(FLOAT, ctl.dt))))
+    v_next = min(ctl.v_max, max(0.0, traj.speed(FLOAT, ctl.dt)))
+    a = ctl.clamp_accel(R, (v_next - v_R) / ctl.dt)
+    a_sh, why = ctl.shield.command(R, v_R, ctl.shield.ahead(rows, res, 0, x_R, R), a)
+    if why is not None:
+        ctl.stats.fallback_shield_steps += 1
+        v_next = max(0.0, v_R + a_sh * ctl.dt)
+    veh_api.setSpeed(R, v_next)
