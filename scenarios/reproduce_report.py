@@ -64,7 +64,8 @@ def header(doc: dict[str, Any], wall_s: float) -> list[str]:
         f"{', with uncommitted edits' if ctl.get('strategies_uncommitted') else ''}); load average at the"
         f" start {doc.get('load_start', '?')}, at the end {doc.get('load_end', '?')} (2 cores).",
         f"- preemptive: the zone coordinator decides every ramp vehicle past x = {CONTROL_X:.0f} m;"
-        f" inside its zone (x ≤ {MAIN_ZONE_HI:.0f} m) the roadside unit holds every vehicle in its lane (lane changes there are"
+        f" inside its zone (x ≤ {MAIN_ZONE_HI:.0f} m) the roadside unit holds every vehicle in its lane"
+        " (lane changes there are"
         " the plans', `scenarios/experiment/bookkeeping.hold_lanes`; `zone_lane_changes` counts any"
         " other); `none`: SUMO's IDM + LC2013 everywhere.",
         "- delay: Eq (33)–(34) over the measured section (mainline x ∈ [−900, 650] m, L = 1550 m at"
