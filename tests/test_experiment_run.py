@@ -18,8 +18,8 @@ from mergeproof.scenarios.experiment.totals import Outcome, total_delay
 from mergeproof.scenarios.traffic import Demand, departures
 
 # 1400 veh/h/lane and 600 veh/h on the ramp, seed 1, 60 s warm-up + 240 s: plans are
-# adopted and merge, and once a planned vehicle's Safe_ρ fails against a vehicle ahead, so
-# the shield must brake it (measured: 4 adopted, 3 merged by plan, 1 monitor hand-back).
+# adopted and merge, and planned vehicles' Safe_ρ fails against vehicles ahead, so the
+# shield must brake them (measured: 53 adopted, 48 merged by plan, 16 monitor hand-backs).
 # Every vehicle carries SUMO's ssm device (``ssm_conflicts``).
 SPEC = RunSpec(1400, 600, "preemptive", 1, 60.0, 240.0, ssm=True)
 
