@@ -102,6 +102,8 @@ def lane_vehicles(draw: st.DrawFn, lane: str, prefix: str, min_size: int) -> lis
         vtype = draw(types)
         gap = draw(st.floats(0.0, 300.0))
         x = rear + gap + LENGTH[vtype]
+        while x - LENGTH[vtype] < rear:  # float rounding must not make touching bodies overlap
+            x = math.nextafter(x, math.inf)
         if x > end:
             break
         v = draw(st.floats(0.0, V_MAX, allow_subnormal=False))  # SUMO cannot read subnormals back
