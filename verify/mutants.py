@@ -131,7 +131,8 @@ CONTROLLER: tuple[Mutant, ...] = (
                                           new="2 * ar.div(R.v, b, 'fallback')"),),
            (0,), "fallback keeps braking past standstill", "speed"),
     Mutant("fallback.room_flip", (_e(K, "fallback", "swap", k=0),),
-           (0,), "fallback brakes comfortably exactly where it has no room to", "defined / lane.end"),
+           (0,), "fallback brakes comfortably exactly where it has no room to",
+           "lane.end: its brake point lies before t = 0"),
     # ---- gap.accept (accept.py): its own checks of the gap -----------------------------
     Mutant("accept.no_follower_check",
            (_e(A, "accept", "sub", old="((lv, vp), (vp, fv))", new="((lv, vp),)"),),

@@ -174,9 +174,13 @@ def checks(ar: Arith, P: Params, plan: Plan, nb: Neighbourhood, post_merge: Num)
                          a.and_(a.le(zero, x_m), a.le(x_m, a.num(P.L_b)))))
     else:
         rest = R.traj.pieces(ar)[-1]  # R must come to rest on the acceleration lane
-        out.append(Check("lane.end", f"{R.id} rests before L_b", lambda a, _t, rest=rest: a.and_(
+        # ... read off its last piece, which is where it ends only if its breakpoints come
+        # in time order (a fallback braking "before t = 0" rested at wait_at from x = 150 m).
+        segs = R.traj.segments
+        out.append(Check("lane.end", f"{R.id} rests before L_b", lambda a, _t, rest=rest, segs=segs: a.and_(
             a.le(rest.v, zero), a.le(zero, rest.v), a.le(rest.a, zero), a.le(zero, rest.a),
-            a.le(rest.x, a.num(P.L_b)))))
+            a.le(rest.x, a.num(P.L_b)),
+            *[a.le(t0, t1) for (t0, _), (t1, _) in zip(segs, segs[1:], strict=False)])))
     for mover, lane, what in ((R, "outer", "gap.merge"),) + tuple(
             (v, "inner", "gap.lane_change") for v in plan.vehicles if v.to_lane == "inner"):
         if mover.to_lane != lane:
