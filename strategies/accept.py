@@ -195,6 +195,6 @@ def wait_at(P: Params, vtype: str) -> Fraction:
     it has nearly the whole lane to speed up before it merges (the ``match`` try's
     ``top_speed``: a CAV 24.5 m/s, a CAT 20.1 m/s).  Ref-19: resting at the last point
     from which it could still reach v_min (CAV 101.9 m, CAT 61.0 m), as before, left it
-    merging at v_min in front of 26.5 m/s traffic, which needs a 56 m (CAV) to 90 m
-    (CAT) gap at the right place; the ramp queued behind it for minutes."""
+    merging at v_min in front of 26.5 m/s traffic: a CAT resting at 61.0 m was refused
+    aligned gaps of 86–93 m (1000/500, seed 0), and the ramp queued behind it."""
     return P.types[vtype].length + P.fallback_stop
