@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from mergeproof.scenarios.experiment.decide import CONTROL_X, MAIN_ZONE_HI, REPLAN_PERIOD, round_of
+from mergeproof.scenarios.experiment.decide import CONTROL_X, MAIN_ZONE_HI, REPLAN_PERIOD, gates_ok, round_of
 from mergeproof.scenarios.experiment.observe import LaneRows
 from mergeproof.scenarios.replay import LC_MODE_DEFAULT
 from mergeproof.scenarios.replay_sumo import LANE, SPEED, Results
@@ -23,7 +23,10 @@ def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, r
     """Every ramp vehicle past ``CONTROL_X`` in no plan and not under the shield is
     decided once it is due (on entering, then at every whole ``REPLAN_PERIOD``), all due
     ones in one round
-    (``decide.round_of``); until it has a plan it follows ``fallback`` (``waiting``)."""
+    (``decide.round_of``); until it has a plan it follows ``fallback`` (``waiting``).
+    First, at every whole period, the running plans are revalidated (``revalidate``)."""
+    if k % round(REPLAN_PERIOD / ctl.dt) == 0:
+        revalidate(ctl, veh_api, t, res, rows)
     due = []
     for x_R, R in rows[0]:
         if x_R < CONTROL_X or R in ctl.owner or R in ctl.braking:
@@ -40,6 +43,24 @@ def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, r
             due.append((x_R, R))
     if due:
         round_of(ctl, veh_api, t, k, res, rows, due)
+
+
+def revalidate(ctl: Preemptive, veh_api: Any, t: float, res: Results, rows: LaneRows) -> None:
+    """Every running plan whose ramp vehicle is still on the ramp lane and none of whose
+    lane changes is under way is asked again, once a period, whether the shield would
+    make its changes as planned (``decide.gates_ok`` on what is observed now, with the
+    same allowance as at adoption).  If not, it is ended (``replanned``) while R still has
+    the lane ahead of it, and R is decided again in this round: ended at the gate
+    instead, a plan left R braking to rest near L_b, where no gap is long enough for a
+    truck starting from rest (1000/600, seed 2: 342 s at rest at x = 195 m).  Ending a
+    plan is a hand-back, as the shield's own; a plan whose gate is past is the shield's."""
+    on_ramp = {R for _, R in rows[0]}
+    for act in list(ctl.active):
+        if act.target not in on_ramp or any(ctl.tracks[v].requested for v in act.ids if v in ctl.tracks):
+            continue
+        if not gates_ok(ctl, act.plan, res, rows, since=t - act.t_dec):
+            ctl.stats.replanned += 1
+            ctl.end_plan(veh_api, act, res, t)
 
 
 def merged(ctl: Preemptive, veh_api: Any, res: Results, rows: LaneRows) -> None:

@@ -50,6 +50,15 @@ MAX_PLAN_TIME = 60.0  # s: plans whose last breakpoint / lane change comes later
 # The roadside unit's compute budget per decision: the first MAX_CANDIDATES candidates of
 # the §3.2.1 order, then the gaps (``controllers.plan`` narrowed by ``budget``).
 MAX_CANDIDATES = 6
+# The roadside unit's allowance for traffic that is not on a plan (``gates_ok``): in the
+# target lane of a planned change, a vehicle behind the mover is taken PREDICT_DRIFT m/s
+# faster than now and one ahead of it that much slower, plus PREDICT_FLOOR m, up to the
+# gate.  IDM traffic is not at constant speed: a gap.accept plan made at the zone's
+# entry gates its merge some 20 s on, and with the plans' 0.05 m margin the merge was
+# refused there (1000/600, seed 1: 31 hand-backs; a truck refused at x = 117 m and
+# 25 m/s came to rest 4 m short of L_b and waited 417 s, the ramp behind it with it).
+PREDICT_DRIFT = 0.3  # m/s
+PREDICT_FLOOR = 0.5  # m
 
 
 def why_not(ctl: Preemptive, nb: Neighbourhood) -> str:
@@ -196,12 +205,14 @@ def entry_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows) -> bool:
     return True
 
 
-def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows) -> bool:
+def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows, since: float = 0.0) -> bool:
     """The shield would make every lane change of ``pl`` as planned if traffic behaves as
     the controller predicts (planned vehicles on their plans, every other vehicle in its
-    lane at its speed): ``Shield.change_block`` on the predicted state of the step that
-    gates the change.  Without it most §3.2.2 merges (S_safe behind p−1, or S_safe in front
-    of a p+1 that brakes less hard than R) are adopted only to be refused at the merge."""
+    lane at its speed, within the ``PREDICT_DRIFT`` allowance): ``Shield.change_block`` on
+    the predicted state of the step that gates the change.  Without it most §3.2.2 merges
+    (S_safe behind p−1, or S_safe in front of a p+1 that brakes less hard than R) are
+    adopted only to be refused at the merge.  ``since``: how long ``pl`` has run (its
+    plan time now; ``bookkeeping.revalidate``); gates already past are not asked."""
     dt, under = ctl.dt, set(pl.ids) | ctl.owner.keys() | ctl.braking
     for vp in pl.vehicles:
         if vp.lane_change is None or vp.to_lane is None:
@@ -210,13 +221,22 @@ def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows) -> bool:
         # (``Track.k_switch``), on the observations of that step's start.
         n = max(1, math.ceil((float(vp.lane_change) - EPS_T) / dt))
         tau = (n - 1) * dt
+        ahead_t = tau - since
+        if ahead_t < 0.0:
+            continue
+        x = float(vp.traj.position(FLOAT, tau))
+        to = LANES.index(vp.to_lane)
+        d = PREDICT_DRIFT * ahead_t + PREDICT_FLOOR
         pred: Results = {}
         grid: LaneRows = [[], [], []]
         for li, row in enumerate(rows):
-            for x, vid in row:
+            for x_o, vid in row:
                 if vid not in pl.ids:
                     pred[vid] = {SPEED: res[vid][SPEED]}
-                    grid[li].append((x + res[vid][SPEED] * tau, vid))
+                    x_p = x_o + res[vid][SPEED] * ahead_t
+                    if li == to and vid not in under:
+                        x_p += d if x_p < x else -d
+                    grid[li].append((x_p, vid))
         for w in pl.vehicles:
             v = min(ctl.v_max, max(0.0, float(w.traj.speed(FLOAT, tau))))
             pred[w.id] = {SPEED: v}
@@ -225,7 +245,6 @@ def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows) -> bool:
             row.sort()
         me = pred[vp.id][SPEED]
         nxt = min(ctl.v_max, max(0.0, float(vp.traj.speed(FLOAT, tau + dt))))
-        x = float(vp.traj.position(FLOAT, tau))
         m = Move(vp.id, vp.vtype, x, me, LANES.index(vp.to_lane))
         if ctl.shield.change_block(grid, pred, m, ctl.clamp_accel(vp.id, (nxt - me) / dt), under):
             return False
@@ -256,5 +275,5 @@ def reject(ctl: Preemptive, pl: Plan, state: MergeState, res: Results, rows: Lan
     return None
 
 
-__all__ = ["CONTROL_X", "MAIN_ZONE_HI", "MAX_CANDIDATES", "MAX_PLAN_TIME", "REPLAN_PERIOD",
-           "round_of"]
+__all__ = ["CONTROL_X", "MAIN_ZONE_HI", "MAX_CANDIDATES", "MAX_PLAN_TIME", "PREDICT_DRIFT", "PREDICT_FLOOR",
+           "REPLAN_PERIOD", "gates_ok", "round_of"]

@@ -32,6 +32,7 @@ class ControlStats:
     rejected_slow: int = 0  # feasible plans skipped: a mainline vehicle would end below v_min
     rejected_long: int = 0  # feasible plans skipped: last breakpoint beyond MAX_PLAN_TIME
     relaxed: int = 0  # released vehicles whose IDM headway was relaxed (post-merge gaps)
+    replanned: int = 0  # running plans ended before their gate: it would refuse them now
     handed_back: int = 0  # plans the shield handed back (``shield`` counts per vehicle, so ≥ this)
     shield_brake_steps: int = 0  # vehicle-steps braked at b_f by the shield
     fallback_shield_steps: int = 0  # vehicle-steps a waiting ramp vehicle braked at b_f (shield)
