@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from mergeproof.scenarios.experiment.decide import CONTROL_X, MAIN_ZONE_HI
+from mergeproof.scenarios.experiment.decide import CONTROL_X, MAIN_ZONE_HI, PREDICT_DRIFT, PREDICT_FLOOR
 from mergeproof.scenarios.reproduce_rows import split_merges
 from mergeproof.scenarios.reproduce_tables import (
     bookkeeping_table,
@@ -67,7 +67,11 @@ def header(doc: dict[str, Any], wall_s: float) -> list[str]:
         f" inside its zone (x ≤ {MAIN_ZONE_HI:.0f} m) the roadside unit holds every vehicle in its lane"
         " (lane changes there are"
         " the plans', `scenarios/experiment/bookkeeping.hold_lanes`; `zone_lane_changes` counts any"
-        " other); `none`: SUMO's IDM + LC2013 everywhere.",
+        " other); a plan is adopted only if the shield would make its lane changes with"
+        f" unplanned neighbours {PREDICT_DRIFT} m/s off their speed until the gate (+{PREDICT_FLOOR} m),"
+        " and is revalidated every second until its change starts; one its gate would refuse now is"
+        " ended and R decided again (`replanned`, `scenarios/experiment/bookkeeping.revalidate`);"
+        " `none`: SUMO's IDM + LC2013 everywhere.",
         "- delay: Eq (33)–(34) over the measured section (mainline x ∈ [−900, 650] m, L = 1550 m at"
         " v_free = 100 km/h; ramp x ∈ [−350, 650] m: 350 m at 60 km/h + 650 m at 100 km/h);"
         " SUMO timeLoss beside.",

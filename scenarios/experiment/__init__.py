@@ -17,9 +17,14 @@ paper fixes none of them; every mechanism is counted in ``stats.ControlStats``):
 * The experiment only narrows the controller's choice (``controllers.plan``'s ``admit``
   and ``budget``; whatever it takes is a checked candidate plan, a gap or ``fallback``):
   the shield would not hand the plan back at once (``rejected_entry``) and would make
-  its lane changes on the predicted state (``rejected_gate``, ``decide.gates_ok``); no
+  its lane changes on the predicted state, with an allowance for traffic on no plan
+  (``rejected_gate``, ``decide.gates_ok``, ``PREDICT_DRIFT``, ``PREDICT_FLOOR``); no
   mainline vehicle is slowed below v_min (``rejected_slow``); it ends within
   ``MAX_PLAN_TIME`` (``rejected_long``); at most ``MAX_CANDIDATES`` candidates.
+* Running plans revalidated: every second, a plan whose ramp vehicle is still on the
+  ramp lane and has not started its change is asked ``gates_ok`` again on what is
+  observed; a plan it refuses now is ended (a hand-back, ``replanned``) and R decided
+  again at once, while it still has the lane ahead of it (``bookkeeping.revalidate``).
 * Lanes held in the zone: no vehicle changes lanes on its own before ``MAIN_ZONE_HI``
   (lane-change mode 0 from its departure; LC2013's again past it,
   ``bookkeeping.hold_lanes``).  The lane changes in the zone are the plans' (the lc.*
