@@ -48,17 +48,20 @@ def decide_ramp(ctl: Preemptive, veh_api: Any, t: float, k: int, res: Results, r
 def revalidate(ctl: Preemptive, veh_api: Any, t: float, res: Results, rows: LaneRows) -> None:
     """Every running plan whose ramp vehicle is still on the ramp lane and none of whose
     lane changes is under way is asked again, once a period, whether the shield would
-    make its changes as planned (``decide.gates_ok`` on what is observed now, with the
-    same allowance as at adoption).  If not, it is ended (``replanned``) while R still has
-    the lane ahead of it, and R is decided again in this round: ended at the gate
-    instead, a plan left R braking to rest near L_b, where no gap is long enough for a
-    truck starting from rest (1000/600, seed 2: 342 s at rest at x = 195 m).  Ending a
-    plan is a hand-back, as the shield's own; a plan whose gate is past is the shield's."""
+    make its changes as planned (``decide.gates_ok`` on what is observed now, traffic on
+    no plan at its speed).  If not, it is ended (``replanned``) while R still has the
+    lane ahead of it, and R is decided again in this round: ended at the gate instead, a
+    plan left R braking to rest near L_b, where no gap is long enough for a truck
+    starting from rest (1000/600, seed 2: 342 s at rest at x = 195 m).  Not with the
+    adoption's allowance: a plan ended on it at x = 75 m, 44 m before its merge, left R
+    with no other gap and at rest at x = 195 m for the rest of the run (1400/600, seed 0).
+    Ending a plan is a hand-back, as the shield's own; a plan whose gate is past is the
+    shield's."""
     on_ramp = {R for _, R in rows[0]}
     for act in list(ctl.active):
         if act.target not in on_ramp or any(ctl.tracks[v].requested for v in act.ids if v in ctl.tracks):
             continue
-        if not gates_ok(ctl, act.plan, res, rows, since=t - act.t_dec):
+        if not gates_ok(ctl, act.plan, res, rows, since=t - act.t_dec, allowance=False):
             ctl.stats.replanned += 1
             ctl.end_plan(veh_api, act, res, t)
 
@@ -126,7 +129,15 @@ def relax(ctl: Preemptive, veh_api: Any, vid: str, res: Results, t: float) -> No
     if i is None or i + 1 >= len(row):
         return
     xf, (xl, lead) = row[i][0], row[i + 1]
-    gap = xl - ctl.length[ctl.vtypes[lead]] - xf
+    relax_behind(ctl, veh_api, vid, lead, xl - ctl.length[ctl.vtypes[lead]] - xf, res, t)
+
+
+def relax_behind(ctl: Preemptive, veh_api: Any, vid: str, lead: str, gap: float, res: Results, t: float
+                 ) -> None:
+    """``relax`` for ``vid`` ``gap`` m (bumper to bumper) behind ``lead``: also the
+    unplanned vehicle a planned lane change puts ``lead`` in front of (``driver``): the
+    plan keeps its Room_ρ, and IDM braked at 9 m/s² for a merge 7.7 m ahead at 26 m/s
+    (1400/500, seed 2)."""
     v = max(res[vid][SPEED], 1.0)
     mg = min(ctl.min_gap, max(0.5, gap - 0.5))
     tau = min(ctl.tau, max(0.1, (gap - mg - closing(ctl, res, vid, lead)) / v))

@@ -205,14 +205,16 @@ def entry_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows) -> bool:
     return True
 
 
-def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows, since: float = 0.0) -> bool:
+def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows, since: float = 0.0,
+             allowance: bool = True) -> bool:
     """The shield would make every lane change of ``pl`` as planned if traffic behaves as
     the controller predicts (planned vehicles on their plans, every other vehicle in its
     lane at its speed, within the ``PREDICT_DRIFT`` allowance): ``Shield.change_block`` on
     the predicted state of the step that gates the change.  Without it most §3.2.2 merges
     (S_safe behind p−1, or S_safe in front of a p+1 that brakes less hard than R) are
     adopted only to be refused at the merge.  ``since``: how long ``pl`` has run (its
-    plan time now; ``bookkeeping.revalidate``); gates already past are not asked."""
+    plan time now; ``bookkeeping.revalidate``); gates already past are not asked.
+    ``allowance=False``: traffic on no plan exactly at its speed."""
     dt, under = ctl.dt, set(pl.ids) | ctl.owner.keys() | ctl.braking
     for vp in pl.vehicles:
         if vp.lane_change is None or vp.to_lane is None:
@@ -226,7 +228,7 @@ def gates_ok(ctl: Preemptive, pl: Plan, res: Results, rows: LaneRows, since: flo
             continue
         x = float(vp.traj.position(FLOAT, tau))
         to = LANES.index(vp.to_lane)
-        d = PREDICT_DRIFT * ahead_t + PREDICT_FLOOR
+        d = PREDICT_DRIFT * ahead_t + PREDICT_FLOOR if allowance else 0.0
         pred: Results = {}
         grid: LaneRows = [[], [], []]
         for li, row in enumerate(rows):

@@ -24,7 +24,14 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from mergeproof.scenarios.experiment.bookkeeping import decide_ramp, hold_lanes, merged, relax, relax_gaps
+from mergeproof.scenarios.experiment.bookkeeping import (
+    decide_ramp,
+    hold_lanes,
+    merged,
+    relax,
+    relax_behind,
+    relax_gaps,
+)
 from mergeproof.scenarios.experiment.observe import LaneMap, LaneRows, lanes, position
 from mergeproof.scenarios.experiment.shielding import Move, Shield
 from mergeproof.scenarios.experiment.stats import ControlStats
@@ -181,7 +188,20 @@ class Preemptive:
             lane_id, _ = self.geo.to_sumo(LANES[m.to], r[POS] + self.lane_map[r[LANE]][1])
             veh_api.changeLane(m.vid, int(lane_id.rpartition("_")[2]), 0.0)
             tr.requested = True
+            self.relax_new_follower(veh_api, m, res, t, under)
         self.shield_brakes(veh_api, res, t, braked)
+
+    def relax_new_follower(self, veh_api: Any, m: Move, res: Results, t: float, under: set[str]) -> None:
+        """The nearest vehicle behind ``m``'s mover in its target lane, if it is on no plan
+        and not under the shield, gets a τ and minGap that fit its gap to the mover
+        (``bookkeeping.relax_behind``)."""
+        row = self.rows[m.to]
+        behind = [(x, vid) for x, vid in row if x < m.x and vid != m.vid]
+        if not behind:
+            return
+        x_f, f = behind[-1]
+        if f not in under and f not in self.relax:
+            relax_behind(self, veh_api, f, m.vid, m.x - self.length[m.vtype] - x_f, res, t)
 
     def shield_brakes(self, veh_api: Any, res: Results, t: float, braked: set[str]) -> None:
         """Vehicles under the shield out of every plan: released in Inv, else braking at b_f
