@@ -190,7 +190,16 @@ class MarginArith(FloatArith):
     MAX_X, MAX_V = 5e3, 150.0
 
     def num(self, x: int | Fraction | str) -> Leaf:
-        return Leaf(Fraction(x))
+        # Remembered as FloatArith remembers its floats (a Leaf is never changed): the
+        # domain's conditions ask for the same Params fractions for every vehicle and pair.
+        hit = self.memo.get(id(x))
+        if hit is not None and hit[0] is x:
+            return hit[1]
+        leaf = Leaf(Fraction(x))
+        if len(self.memo) >= self.MEMO:
+            self.memo.clear()
+        self.memo[id(x)] = (x, leaf)
+        return leaf
 
     def leaf(self, x: float) -> Leaf:
         """An input float, exactly."""

@@ -92,29 +92,44 @@ def ramp_conditions(ar: Arith, R: Vehicle, dom: Domain, P: Params = DEFAULT) -> 
     return cs
 
 
-def main_conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT) -> list[Bool]:
-    """What the domain asks of a neighbourhood's mainline vehicles (none involves R)."""
+def main_conditions(ar: Arith, nb: Neighbourhood, dom: Domain, P: Params = DEFAULT,
+                    asked: set[tuple[str, ...]] | None = None) -> list[Bool]:
+    """What the domain asks of a neighbourhood's mainline vehicles (none involves R).
+    ``asked``: the vehicles (by id) and lane pairs (leader id, follower id) whose
+    conditions were asked already in this conjunction (a whole state's neighbourhoods
+    share their vehicles and pairs): not asked again; the ones asked now are added."""
+    def fresh(*key: str) -> bool:
+        if asked is None:
+            return True
+        if key in asked:
+            return False
+        asked.add(key)
+        return True
+
+    def pair(lead: Vehicle, follow: Vehicle) -> list[Bool]:
+        return apart(ar, P, lead, follow) if fresh(lead.id, follow.id) else []
+
     p, pm1, pp1, q, qp1 = nb.p, nb.pm1, nb.pp1, nb.q, nb.qp1
     cs: list[Bool] = []
     for v in (p, pm1, pp1, q, qp1):  # p None: a gap of gap.accept, pm1 ahead of pp1
-        if v is not None:
+        if v is not None and fresh(v.id):
             cs += rng(ar, v.x, *dom.main_x) + rng(ar, v.v, *dom.main_v)
             # its body on the mainline, as a scenario file must place it (SPEC §4)
             cs.append(ar.ge(v.x - ar.num(P.types[v.vtype].length), ar.num(P.main_start)))
     if p is None:
         if pm1 is not None and pp1 is not None:
-            cs += apart(ar, P, pm1, pp1)
+            cs += pair(pm1, pp1)
         return cs
     if pm1 is not None:
-        cs += apart(ar, P, pm1, p)
+        cs += pair(pm1, p)
     if pp1 is not None:
-        cs += apart(ar, P, p, pp1)
+        cs += pair(p, pp1)
     if q is not None:
         cs.append(ar.ge(q.x, p.x))  # q: the nearest inner vehicle at or ahead of p (Fig. 2)
     if qp1 is not None:
         cs.append(ar.lt(qp1.x, p.x))
     if q is not None and qp1 is not None:
-        cs += apart(ar, P, q, qp1)
+        cs += pair(q, qp1)
     return cs
 
 
@@ -177,7 +192,8 @@ def mainline_in_domain(state: MergeState, P: Params = DEFAULT, dom: Domain | Non
         # two tries (``match``) have the same vehicles: each neighbourhood once.
         tried = [neighbourhood(st, p) for p in st.outer if p.id not in st.fixed]
         tried += [nb for nb in gaps(st) if not nb.match]
-        return all(all(main_conditions(ar, nb, dom, P)) for nb in tried)
+        asked: set[tuple[str, ...]] = set()  # each vehicle and pair once, in however many it is
+        return all(all(main_conditions(ar, nb, dom, P, asked)) for nb in tried)
 
     return decided(inside, (*state.outer, *state.inner))
 
