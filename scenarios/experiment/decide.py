@@ -56,7 +56,7 @@ MAX_CANDIDATES = 6
 # gate.  IDM traffic is not at constant speed: a gap.accept plan made at the zone's
 # entry gates its merge some 20 s on, and with the plans' 0.05 m margin the merge was
 # refused there (1000/600, seed 1: 31 hand-backs; a truck refused at x = 117 m and
-# 25 m/s came to rest 4 m short of L_b and waited 417 s, the ramp behind it with it).
+# 25 m/s came to rest 4 m short of L_b and waited 416 s, the ramp behind it with it).
 PREDICT_DRIFT = 0.3  # m/s
 PREDICT_FLOOR = 0.5  # m
 
