@@ -52,11 +52,13 @@ def revalidate(ctl: Preemptive, veh_api: Any, t: float, res: Results, rows: Lane
     no plan at its speed).  If not, it is ended (``replanned``) while R still has the
     lane ahead of it, and R is decided again in this round: ended at the gate instead, a
     plan left R braking to rest near L_b, where no gap is long enough for a truck
-    starting from rest (1000/600, seed 2: 342 s at rest at x = 195 m).  Not with the
-    adoption's allowance: a plan ended on it at x = 75 m, 44 m before its merge, left R
-    with no other gap and at rest at x = 195 m for the rest of the run (1400/600, seed 0).
-    Ending a plan is a hand-back, as the shield's own; a plan whose gate is past is the
-    shield's."""
+    starting from rest (1000/600, seed 2: 342 s at rest at x = 195 m).  At plain speeds,
+    not with the adoption's allowance: ending costs R its plan, and it may find no other
+    (1400/600, seed 0: a plan ended at x = 75 m, 44 m before its merge, left R at rest at
+    x = 195 m for the rest of the run), so only a plan the gate would refuse if traffic
+    kept its speed is ended (1000/600, seed 0: 25 plans ended against 29 with the
+    allowance, ramp delay 3.50 against 3.56 s).  Ending a plan is a hand-back, as the
+    shield's own; a plan whose gate is past is the shield's."""
     on_ramp = {R for _, R in rows[0]}
     for act in list(ctl.active):
         if act.target not in on_ramp or any(ctl.tracks[v].requested for v in act.ids if v in ctl.tracks):
