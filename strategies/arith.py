@@ -18,7 +18,8 @@ Rules for code written against an ``Arith``:
   z3 BoolRef), combined with ``ar.and_`` / ``ar.or_`` / ``ar.not_``;
 * Python control flow may only branch on ``ar.decide(b, label)``;
 * ``ar.cached(key, build)`` may hand back an earlier ``build()`` of the same key (the z3
-  arithmetic memoises; the concrete ones build): only for branch-free builds.
+  arithmetic memoises; the concrete ones build): only for branch-free builds
+  (``memoised`` wraps such a function).
 """
 
 from __future__ import annotations
@@ -26,12 +27,31 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from fractions import Fraction
+from functools import wraps
+from inspect import signature
 from math import isqrt
 from typing import Any, Protocol, TypeVar
 
 Num = Any  # float | Interval | z3.ArithRef — kept opaque on purpose
 Bool = Any  # bool | z3.BoolRef
 T = TypeVar("T")
+
+
+def memoised(f: Callable[..., T]) -> Callable[..., T]:
+    """A branch-free builder ``f(ar, ...)`` whose terms the z3 arithmetic builds once per
+    arguments (``Arith.cached``; defaults filled in, so that a call that spells one out
+    meets one that does not); over numbers it is simply called."""
+    sig = signature(f)
+
+    @wraps(f)
+    def build(ar: Any, *args: Any, **kw: Any) -> T:
+        if ar.concrete:
+            return f(ar, *args, **kw)
+        bound = sig.bind(ar, *args, **kw)
+        bound.apply_defaults()
+        key = (f.__qualname__, *list(bound.arguments.values())[1:])
+        return ar.cached(key, lambda: f(ar, *args, **kw))
+    return build
 
 
 class Undefined(ArithmeticError):

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 
-from .arith import Arith, Bool, Num
+from .arith import Arith, Bool, Num, memoised
 
 #: The most constant-acceleration segments of any trajectory the controllers make or
 #: predict (``fallback``: speed up, cruise, brake, rest); the pair lemma is proved for
@@ -150,6 +150,7 @@ class Trajectory:
         return Trajectory(self.x0, self.v0, tuple(segs))
 
 
+@memoised
 def gap_ge(ar: Arith, lead: Piece, follow: Piece, length: Num, lo: Num, hi: Num | None, s: Num) -> Bool:
     """Branch-free: x_l(t) − L_l − x_f(t) ≥ s for every t in [lo, hi] (hi None: ∞).
 
@@ -180,6 +181,7 @@ def common(ar: Arith, a0: Num, a1: Num | None, b0: Num, b1: Num | None) -> tuple
     return lo, ar.min(a1, b1)
 
 
+@memoised
 def windows(ar: Arith, lead: Trajectory, follow: Trajectory, lo: Num, hi: Num | None
             ) -> list[tuple[Piece, Piece, Num, Num | None, Bool]]:
     """Per piece pair: (lead piece, follow piece, c0, c1, empty) where [c0, c1] is where
@@ -194,6 +196,7 @@ def windows(ar: Arith, lead: Trajectory, follow: Trajectory, lo: Num, hi: Num | 
     return out
 
 
+@memoised
 def gaps_hold(
     ar: Arith, lead: Trajectory, follow: Trajectory, length: Num, lo: Num, hi: Num | None, s: Num
 ) -> Bool:

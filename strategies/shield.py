@@ -84,7 +84,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
-from .arith import Arith, Bool, ExactArith, Num
+from .arith import Arith, Bool, ExactArith, Num, memoised
 from .kinematics import Piece, Trajectory, unless, windows
 from .params import Params
 
@@ -257,6 +257,7 @@ def room_coeffs(ar: Arith, P: Params, lead: Piece, follow: Piece, L_l: Num, lo: 
     return (g0, g1, g2), (h0, h1, h2)
 
 
+@memoised
 def room_ge(ar: Arith, P: Params, lead: Piece, follow: Piece, L_l: Num, lo: Num, hi: Num | None,
             f_type: str, l_type: str, a: Num | None = None, s: Num | None = None,
             rule: Rule = SOUND) -> Bool:
@@ -275,6 +276,7 @@ def room_ge(ar: Arith, P: Params, lead: Piece, follow: Piece, L_l: Num, lo: Num,
     return ar.and_(quad_ge0(ar, *gq, d), quad_ge0(ar, *hq, d))
 
 
+@memoised
 def rooms_hold(ar: Arith, P: Params, lead: Trajectory, follow: Trajectory, L_l: Num, lo: Num,
                hi: Num | None, f_type: str, l_type: str, a: Num | None = None, s: Num | None = None,
                rule: Rule = SOUND) -> Bool:

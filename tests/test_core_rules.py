@@ -17,9 +17,10 @@ from dataclasses import replace
 from fractions import Fraction as F
 
 import z3
-from mergeproof.strategies.kinematics import Trajectory
+from mergeproof.strategies.kinematics import Trajectory, gaps_hold
 from mergeproof.strategies.params import DEFAULT, Params
 from mergeproof.strategies.plan import Plan, VehiclePlan
+from mergeproof.strategies.safety import pair_holds
 from mergeproof.verify.core import rules
 from mergeproof.verify.core.domain import Domain, shapes
 from mergeproof.verify.core.engine import state_names
@@ -178,6 +179,40 @@ def test_closed_form_asserts_its_premise() -> None:
     assert closed(1, DEFAULT) == "unknown"
 
 
+def test_closed_cover_needs_the_plan_check_itself() -> None:
+    """The one-query closed form of all piece pairs rests on a guard of the path of the
+    form ¬N ∨ ⋀ Wᵢ whose conjuncts are the very window checks at the check spacing.
+    A guard that is not the path's, one that checks the pair at another spacing, or a
+    spacing below S_safe: refused.  Two planned CAVs at 20 m/s, positions free."""
+    sar = SymArith([])
+    lead = VehiclePlan("p", "CAV", "outer", Trajectory.constant(sar, z3.Real("p.x"), sar.num(20)))
+    follow = VehiclePlan("pp1", "CAV", "outer", Trajectory.constant(sar, z3.Real("pp1.x"), sar.num(20)))
+    plan = Plan("reference", ("x",), True, (lead, follow), order={"outer": ("p", "pp1")})
+    label = "ref.plan.gap:outer:pp1->p"
+    t = z3.Real("t")
+    L = sar.num(DEFAULT.types["CAV"].length)
+
+    def cover(guard: z3.BoolRef, P: Params = DEFAULT) -> str:
+        pr = PathResult([], [guard], [label], [], [], plan)
+        solver = Solver([])
+        return rules.closed_cover(solver, rules.Facts(pr, sar.axioms), Slicer(pr, solver.consts), plan,
+                                  {"p": lead, "pp1": follow}, "outer", ("p", "pp1"), [t >= 0], t, {label},
+                                  sar, P)
+
+    check = pair_holds(sar, DEFAULT, plan, lead, follow, "outer", None)
+    assert cover(check) == "unsat"
+    # the same form, checked at spacing 0: no window check of the rule is among its conjuncts
+    weak = z3.Or(z3.Not(sar.le(sar.num(0), sar.num(0))),
+                 gaps_hold(sar, lead.traj, follow.traj, L, sar.num(0), None, sar.num(0)))
+    assert cover(weak) == "unknown"
+    low = replace(DEFAULT, plan_margin=F(-1))  # check spacing below S_safe
+    assert cover(pair_holds(sar, low, plan, lead, follow, "outer", None), low) == "unknown"
+    # entailing reads only a guard of the path
+    window = check.arg(1).children()[0] if z3.is_and(check.arg(1)) else check.arg(1)
+    assert rules.entailing(rules.Facts(bare_path(plan), []), check, window) is None
+    assert rules.entailing(rules.Facts(bare_path(plan, [check]), []), check, window) is not None
+
+
 # --------------------------------------------------------------------------------------
 # a model is a counterexample only when the exact re-check confirms it
 
@@ -231,3 +266,20 @@ def test_recheck_finds_a_violation_whose_worst_instant_is_the_open_end() -> None
     assert v.confirmed and "Room_rho short" in v.note, v.note
     t = float(v.note.rpartition("t = ")[2].split()[0])
     assert 3.9 <= t < 12.0
+
+
+def test_a_shared_memo_refuses_a_build_that_branches_or_makes_a_fresh_variable() -> None:
+    """A build handed back to another arithmetic of the shape must carry nothing of its own:
+    a recorded branch or a fresh variable (whose axioms stay behind) is refused."""
+    memo: dict = {}
+    x = z3.Real("x")
+    SymArith([], memo=memo).cached(("plain", x), lambda: x + 1)
+    assert SymArith([], memo=memo).cached(("plain", x), lambda: x + 2).eq(x + 1)  # the first build
+    builds = (("branch", lambda ar: ar.decide(x > 0, "b")), ("fresh", lambda ar: ar.div(1, x, "1")))
+    for name, build in builds:
+        ar = SymArith([], memo=memo)
+        try:
+            ar.cached((name, x), lambda ar=ar, build=build: build(ar))
+        except RuntimeError:
+            continue
+        raise AssertionError(f"a {name} build was cached")

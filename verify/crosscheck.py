@@ -87,6 +87,10 @@ class Recorder:
     def consts(self) -> Any:
         return self.solver.consts
 
+    @property
+    def terms(self) -> dict:
+        return self.solver.terms
+
     def check(self, fs: list[z3.BoolRef], short: bool = False, ms: int | None = None
               ) -> tuple[str, z3.ModelRef | None]:
         r, m = self.solver.check(fs, short, ms)

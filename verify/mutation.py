@@ -140,7 +140,8 @@ def find(tree: ast.Module, qualname: str) -> ast.FunctionDef | ast.ClassDef:
 
 def resolve(ns: object, qualname: str) -> types.FunctionType | type:
     """The live object of ``qualname`` in module ``ns``: the plain function under a
-    property, staticmethod or classmethod, whose ``__code__`` can be swapped."""
+    property, staticmethod, classmethod or ``functools.wraps`` decorator (such as
+    ``strategies.arith.memoised``), whose ``__code__`` can be swapped."""
     obj = ns
     for part in qualname.split("."):
         obj = inspect.getattr_static(obj, part) if isinstance(obj, type) else getattr(obj, part)
@@ -148,7 +149,7 @@ def resolve(ns: object, qualname: str) -> types.FunctionType | type:
         obj = obj.fget
     if isinstance(obj, (staticmethod, classmethod)):
         obj = obj.__func__
-    return obj  # type: ignore[return-value]
+    return inspect.unwrap(obj) if callable(obj) and not isinstance(obj, type) else obj  # type: ignore[return-value]
 
 
 def mutated_source(module: str, edits: tuple[Edit, ...]) -> str:

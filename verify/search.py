@@ -28,6 +28,7 @@ from .core.symbolic import PathResult
 
 RLIMIT_PER_MS = 1_000  # z3 resource units per "millisecond" of budget: about a millisecond here
 WALL_FACTOR = 3  # the wall-clock guard, in budgets
+MODELS = 4  # branch-query models kept for ``Solver.oracle``
 
 
 class Consts:
@@ -63,6 +64,8 @@ class Solver:
     short_ms: int = 1_000  # slices: a cheap try before the next, larger query
     cache: dict = field(default_factory=dict)
     consts: Consts = field(default_factory=Consts)
+    terms: dict = field(default_factory=dict)  # the shape's built terms (``SymArith.cached``)
+    models: list = field(default_factory=list)  # the latest models of branch queries (``oracle``)
 
     def check(self, fs: list[z3.BoolRef], short: bool = False, ms: int | None = None
               ) -> tuple[str, z3.ModelRef | None]:
@@ -85,11 +88,20 @@ class Solver:
 
     def oracle(self, cond: z3.BoolRef, axioms: list[z3.BoolRef], guards: list[z3.BoolRef]) -> str:
         """Branch feasibility: a slice first (cheap, and its unsat is final), then the
-        full path condition with a short timeout; unknown keeps the branch."""
+        full path condition with a short timeout; unknown keeps the branch.  A branch side
+        that a recent model of the path condition already satisfies is feasible without a
+        query: only an unsat prunes, so the paths explored are the same."""
+        full = axioms + guards + [cond]
+        whole = z3.And(*full)
+        if any(z3.is_true(m.eval(whole, model_completion=True)) for m in self.models):
+            return "sat"
         r, _ = self.check(axioms_for(axioms, [cond], self.consts) + [cond], short=True)
         if r == "unsat":
             return r
-        return self.check(axioms + guards + [cond], short=True)[0]
+        r, m = self.check(full, short=True)
+        if m is not None:
+            self.models = [m, *self.models[:MODELS - 1]]
+        return r
 
 
 def model_values(m: z3.ModelRef, names: list[str], digits: int | None = 6) -> dict[str, Fraction]:

@@ -40,7 +40,7 @@ from ..search import (
 )
 from .domain import Domain, Shape, symbolic_state
 from .obligations import Check, checks, everyone
-from .rules import Facts, Finding, closed_form, finish, full, in_domain, instantiated
+from .rules import Facts, Finding, closed_cover, closed_form, finish, full, in_domain, instantiated
 from .symbolic import PathResult, SymArith, explore
 
 __all__ = ["RLIMIT_PER_MS", "ROUNDS", "Consts", "Finding", "Slicer", "Solver", "axioms_for", "candidates",
@@ -81,6 +81,10 @@ def timed(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, vehicles: di
         kind = "room" if chk.traffic == "braking" else "gap"
         ordered = next(((lead, follow) for lead, follow in ((a, b), (b, a))
                         if f"ref.{PLAN_CHECK}{kind}:{lane}:{follow}->{lead}" in pr.labels), None)
+    if ordered is not None and plan is not None and sl.guards(hint) and closed_cover(
+            solver, facts, sl, plan, vehicles, lane, ordered, base[:2] + base[3:], t, hint, sar, P,
+            room=chk.traffic == "braking") == "unsat":
+        return "unsat", None  # every piece pair at once
     worst = "unsat"
     for pa in vehicles[a].traj.pieces(sar):
         for pb in vehicles[b].traj.pieces(sar):
@@ -122,10 +126,12 @@ def explore_shape(controller: str | Controller, shape: Shape, dom: Domain, P: Pa
     ctl = as_controller(controller)
     nb, dom_cs = symbolic_state(shape, dom, P)
     solver = Solver(dom_cs, timeout_ms)
-    paths = explore(lambda ar: decide_or_fallback(ar, P, nb, ctl), oracle=solver.oracle, exits=ctl.exits)
+    paths = explore(lambda ar: decide_or_fallback(ar, P, nb, ctl), oracle=solver.oracle, exits=ctl.exits,
+                    memo=solver.terms)
     exits = [e for pr in paths for e in pr.exits]
     if exits:
-        fb = explore(lambda ar: fallback_of(ar, P, nb.R, ctl), oracle=solver.oracle, tag="fb.")
+        fb = explore(lambda ar: fallback_of(ar, P, nb.R, ctl), oracle=solver.oracle, tag="fb.",
+                     memo=solver.terms)
         for pr in fb:
             pr.extra["exits"] = exits
         paths += fb
@@ -148,11 +154,15 @@ def discharge(controller: str | Controller, shape: Shape, dom: Domain | None = N
             yield Finding("defined", (), shape, f"exception: {pr.error!r}", "unknown", 0.0)
             continue
         sl = Slicer(pr, solver.consts)
-        sar = SymArith([])  # the obligations' own terms (and any fresh variables they need)
+        # The obligations' own terms (and any fresh variables they need); the plan check's
+        # terms, built during exploration, are found in the shape's memo.
+        sar = SymArith([], memo=solver.terms)
         facts = Facts(pr, sar.axioms)
         if only is None or "defined" in only:
             for sc in pr.side:
-                key = (str(sc.cond), sc.eq, tuple(g.get_id() for g in sc.pc))
+                # By term (hash-consed ids), not by its printout: z3's printer elides large
+                # terms, so two different conditions could print alike.
+                key = (sc.cond.get_id(), sc.eq, tuple(g.get_id() for g in sc.pc))
                 if key in seen_side:
                     continue
                 seen_side.add(key)

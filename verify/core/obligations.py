@@ -30,7 +30,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from mergeproof.strategies.arith import Arith, Bool, Num
+from mergeproof.strategies.arith import Arith, Bool, Num, memoised
 from mergeproof.strategies.kinematics import Trajectory
 from mergeproof.strategies.params import Params
 from mergeproof.strategies.plan import Plan, VehiclePlan
@@ -94,12 +94,14 @@ def in_lane(ar: Arith, occ: tuple[Num, Num | None], t: Num) -> Bool:
     return ar.and_(ar.le(occ[0], t), ar.lt(t, occ[1])) if occ[1] is not None else ar.le(occ[0], t)
 
 
+@memoised
 def gap(ar: Arith, P: Params, lead: VehiclePlan, follow: VehiclePlan, t: Num) -> Num:
     """x_l(t) − L_l − x_f(t) (SPEC §1)."""
     length = ar.num(P.types[lead.vtype].length)
     return position_at(ar, lead.traj, t) - length - position_at(ar, follow.traj, t)
 
 
+@memoised
 def apart(ar: Arith, P: Params, a: VehiclePlan, b: VehiclePlan, t: Num) -> Bool:
     """a and b keep S_safe in one lane at t, whichever is ahead.  The two gaps sum to
     −(L_a + L_b) < 0, so by continuity two vehicles that stay apart never swap order:
@@ -108,6 +110,7 @@ def apart(ar: Arith, P: Params, a: VehiclePlan, b: VehiclePlan, t: Num) -> Bool:
     return ar.or_(ar.le(S, gap(ar, P, a, b, t)), ar.le(S, gap(ar, P, b, a, t)))
 
 
+@memoised
 def room(ar: Arith, P: Params, lead: VehiclePlan, follow: VehiclePlan, t: Num) -> Bool:
     """Room_ρ(A_f) of ``follow`` behind ``lead`` at t (``strategies.shield.room_ok``): the
     shield would let it hold any command up to its maximum acceleration for the next
@@ -116,6 +119,7 @@ def room(ar: Arith, P: Params, lead: VehiclePlan, follow: VehiclePlan, t: Num) -
                    speed_at(ar, lead.traj, t))
 
 
+@memoised
 def roomy(ar: Arith, P: Params, a: VehiclePlan, b: VehiclePlan, t: Num) -> Bool:
     """``room`` in one lane at t, whichever of a and b is behind (as ``apart``)."""
     return ar.or_(room(ar, P, a, b, t), room(ar, P, b, a, t))

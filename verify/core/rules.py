@@ -30,7 +30,7 @@ from typing import Protocol
 import z3
 from mergeproof.strategies.arith import ExactArith
 from mergeproof.strategies.controllers import Controller
-from mergeproof.strategies.kinematics import Piece, common, gap_ge
+from mergeproof.strategies.kinematics import Piece, gap_ge, windows
 from mergeproof.strategies.params import Params
 from mergeproof.strategies.plan import Plan, VehiclePlan
 from mergeproof.strategies.safety import check_spacing, horizon, pair_interval
@@ -90,8 +90,13 @@ def ask(domain: list[z3.BoolRef], fs: list[z3.BoolRef], rlimit: int, timeout_ms:
     s.set("rlimit", rlimit)
     s.set("timeout", timeout_ms)
     s.set("random_seed", seed)
-    s.add(*domain)
-    s.add(*fs)
+    ctx = s.ctx.ref()
+    for f in (*domain, *fs):
+        # z3's own ``add`` re-casts every formula first: a third of a query's cost here.
+        if isinstance(f, z3.BoolRef) and f.ctx == s.ctx:
+            z3.Z3_solver_assert(ctx, s.solver, f.as_ast())
+        else:
+            s.add(f)
     r = answer(s.check())
     return r, (s.model() if r == "sat" else None)
 
@@ -106,6 +111,7 @@ class Facts:
         fs = [*pr.axioms, *pr.guards, *((sc.cond for sc in pr.side) if side else ())]
         self.ids = frozenset(f.get_id() for f in fs)
         self.extra = extra  # read at each query: it may grow while obligations are built
+        self.conjuncts: dict[int, frozenset[int]] = {}  # ``entailing``'s reading of a guard
 
     def admits(self, hyps: Iterable[z3.BoolRef]) -> bool:
         extra = {f.get_id() for f in self.extra}
@@ -151,6 +157,19 @@ def premise(sar: SymArith, P: Params) -> bool:
     return z3.is_true(z3.simplify(check_spacing(sar, P) >= sar.num(P.S_safe)))
 
 
+def checked_span(sar: SymArith, P: Params, plan: Plan, lv: VehiclePlan, fv: VehiclePlan, lane: str
+                 ) -> tuple[z3.ArithRef, z3.ArithRef | None] | None:
+    """The interval on which the plan check decides ``fv`` behind ``lv`` in ``lane``
+    (None: it does not check them there).  A pair with a vehicle outside the plan is
+    checked until the hand-over only (``safety.traffic_pair``); one of two planned
+    vehicles for good (``safety.conditions``)."""
+    H = horizon(sar, P, plan) if lv.id not in plan.ids or fv.id not in plan.ids else None
+    try:
+        return pair_interval(sar, P, plan, lv, fv, lane, H)
+    except ValueError:
+        return None
+
+
 def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan: Plan,
                 vehicles: dict[str, VehiclePlan], lane: str, ordered: tuple[str, str], pl: Piece, pf: Piece,
                 where: list[z3.BoolRef], t: z3.ArithRef,
@@ -171,24 +190,29 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
     """
     if not premise(sar, P):
         return "unknown", None
-    lead, follow = ordered
-    lv, fv = vehicles[lead], vehicles[follow]
-    # A pair with a vehicle outside the plan is checked until the hand-over only
-    # (``safety.traffic_pair``); one of two planned vehicles for good (``safety.conditions``).
-    H = horizon(sar, P, plan) if lead not in plan.ids or follow not in plan.ids else None
-    try:
-        lo, hi = pair_interval(sar, P, plan, lv, fv, lane, H)
-    except ValueError:
+    lv, fv = vehicles[ordered[0]], vehicles[ordered[1]]
+    span = checked_span(sar, P, plan, lv, fv, lane)
+    if span is None:
         return "unknown", None
-    c0, c1 = common(sar, *common(sar, pl.t0, pl.t1, pf.t0, pf.t1), lo, hi)
+    lo, hi = span
+    window = next(((c0, c1, empty) for wl, wf, c0, c1, empty in windows(sar, lv.traj, fv.traj, lo, hi)
+                   if wl is pl and wf is pf), None)
+    if window is None:
+        return "unknown", None
+    c0, c1, empty = window
     # At the check's own spacing, so that z3 meets the very atoms of the guard.
     L = sar.num(P.types[lv.vtype].length)
     ok = (room_ge(sar, P, pl, pf, L, c0, c1, fv.vtype, lv.vtype, None, check_spacing(sar, P)) if room
           else gap_ge(sar, pl, pf, L, c0, c1, check_spacing(sar, P)))
-    empty = c1 < c0 if c1 is not None else z3.BoolVal(False)
     outside = z3.Or(t < c0, t > c1) if c1 is not None else t < c0
     g = sl.guards(hint)
-    for goal, bare in (([z3.Not(z3.Or(empty, ok))], False), (where + [outside], True)):
+    # The window's own check is a conjunct of a guard ¬N ∨ ⋀ᵢ Wᵢ of the path (the plan
+    # check ``safety.pair_holds`` has that form): it then holds at every t of ``where`` at
+    # which N does — order reasoning, not the quadratics nlsat can spend seconds on
+    # (measured: 4 such queries took 17 of shape 80's 26 s).
+    nonempty = next((n for n in (entailing(facts, gd, z3.Or(empty, ok)) for gd in g) if n is not None), None)
+    first = where + [z3.Not(nonempty)] if nonempty is not None else [z3.Not(z3.Or(empty, ok))]
+    for goal, bare in ((first, nonempty is not None), (where + [outside], True)):
         core = sar.axioms + goal
         # Quick tries only: with the guard's own terms this is easy when it works at all.
         # The interval containment is order reasoning over the same terms: first without
@@ -216,6 +240,64 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
         else:
             return "unknown", None
     return "unsat", None
+
+
+def closed_cover(checker: Checker, facts: Facts, sl: Slices, plan: Plan, vehicles: dict[str, VehiclePlan],
+                 lane: str, ordered: tuple[str, str], where: list[z3.BoolRef], t: z3.ArithRef, hint: set[str],
+                 sar: SymArith, P: Params, room: bool = False) -> str:
+    """``closed_form`` for every piece pair at once, in one query, where the check of every
+    window is entailed (``entailing``) by a guard of the path: then every t of ``where``
+    (the obligation's interval) must satisfy that guard's N and lie, on each piece pair
+    whose pieces hold it, inside that pair's window.  The query is the disjunction of the
+    per-pair queries of ``closed_form`` (its two goals joined), so its unsat is theirs.
+    Anything but unsat is "unknown": the pairs are then tried one by one."""
+    if not premise(sar, P):
+        return "unknown"
+    lv, fv = vehicles[ordered[0]], vehicles[ordered[1]]
+    span = checked_span(sar, P, plan, lv, fv, lane)
+    if span is None:
+        return "unknown"
+    lo, hi = span
+    L, s = sar.num(P.types[lv.vtype].length), check_spacing(sar, P)
+    g = sl.guards(hint)
+    parts = []
+    for pl, pf, c0, c1, empty in windows(sar, lv.traj, fv.traj, lo, hi):
+        ok = (room_ge(sar, P, pl, pf, L, c0, c1, fv.vtype, lv.vtype, None, s) if room
+              else gap_ge(sar, pl, pf, L, c0, c1, s))
+        n = next((n for n in (entailing(facts, gd, z3.Or(empty, ok)) for gd in g) if n is not None), None)
+        if n is None:
+            return "unknown"
+        held = [t >= pl.t0, t >= pf.t0] + [t < e for e in (pl.t1, pf.t1) if e is not None]
+        outside = z3.Or(t < c0, t > c1) if c1 is not None else t < c0
+        parts.append(z3.And(*held, z3.Or(z3.Not(n), outside)))
+    goal = where + [z3.Or(*parts)]
+    # Order reasoning over the interval terms: bare first, then with the definitions of
+    # the fresh variables they mention, then with the case logic's guards (their order).
+    for gs, ax in (([], False), ([], True), (sl.case_guards(), True)):
+        hyps = (sl.axioms_for(sar.axioms + goal + gs) if ax else []) + gs + sar.axioms
+        if facts.refute(checker, hyps, goal, ms=500) == "unsat":
+            return "unsat"
+    return "unknown"
+
+
+def conjuncts(e: z3.BoolRef) -> list[z3.BoolRef]:
+    """The conjuncts of nested ``And``s (any other formula is its own)."""
+    return [c for a in e.children() for c in conjuncts(a)] if z3.is_and(e) else [e]
+
+
+def entailing(facts: Facts, guard: z3.BoolRef, window: z3.BoolRef) -> z3.BoolRef | None:
+    """N if ``guard`` is a fact of the path of the form ¬N ∨ ⋀ᵢ Wᵢ with ``window`` among
+    the Wᵢ (syntactically: the same z3 term), so that the window holds wherever N does;
+    else None."""
+    if guard.get_id() not in facts.ids or not z3.is_or(guard) or guard.num_args() != 2:
+        return None
+    neg, whole = guard.children()
+    if not z3.is_not(neg):
+        return None
+    ws = facts.conjuncts.get(guard.get_id())
+    if ws is None:
+        ws = facts.conjuncts[guard.get_id()] = frozenset(c.get_id() for c in conjuncts(whole))
+    return neg.arg(0) if window.get_id() in ws else None
 
 
 def interval_of(chk: Check, t: z3.ArithRef) -> list[z3.BoolRef]:

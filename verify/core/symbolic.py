@@ -16,6 +16,7 @@ from fractions import Fraction
 from typing import Any
 
 import z3
+from mergeproof.strategies.kinematics import Piece, Trajectory
 
 #: Satisfiability of ``cond`` under fresh-variable axioms and the path's guards:
 #: "sat" | "unsat" | "unknown".  Only "unsat" prunes a branch side.
@@ -49,7 +50,7 @@ class SymArith:
     concrete = False
 
     def __init__(self, choices: list[bool], oracle: Oracle | None = None, tag: str = "",
-                 exits: bool = True) -> None:
+                 exits: bool = True, memo: dict | None = None) -> None:
         self.choices = list(choices)
         self.pos = 0
         self.guards: list[z3.BoolRef] = []
@@ -65,18 +66,27 @@ class SymArith:
         self.ref_exits = exits
         self._n = 0
         # ``cached``: the same terms are built again and again (a trajectory's pieces, its
-        # position at the obligation's t); z3 would hash-cons them, but building costs.
-        self.memo: dict[tuple, tuple[tuple, Any]] = {}
+        # position at the obligation's t, the plan check's quadratics); z3 would hash-cons
+        # them, but building costs.  ``memo`` may be shared by the arithmetics of one shape:
+        # exploration re-runs the controller from the start for every path, and the
+        # obligations ask for the plan check's own terms again (measured on shape 40: 972
+        # builds of ``room_ge`` in exploration, 339 of them different).
+        self.memo: dict[tuple, tuple[tuple, Any]] = {} if memo is None else memo
 
     def cached(self, key: tuple, build: Callable[[], Any]) -> Any:
-        """``build()`` once per key of this arithmetic.  Objects in the key count by
-        identity (z3 terms by their id); the memo keeps them alive, so no id is reused.
-        Only for branch-free builds: a cached ``decide`` would not be recorded again."""
-        k = tuple(x.get_id() if isinstance(x, z3.AstRef) else x if isinstance(x, (str, int, bool))
-                  else id(x) for x in key)
+        """``build()`` once per key.  z3 terms in the key count by their id, trajectories
+        and pieces by their terms (equal ones are built by every run), other objects by
+        identity; the memo keeps them alive, so no id is reused.  Only for branch-free
+        builds that make no fresh variable: a cached ``decide`` would not be recorded again,
+        a cached fresh variable would lose its axioms — refused."""
+        k = tuple(term_key(x) for x in key)
         hit = self.memo.get(k)
         if hit is None:
-            hit = self.memo[k] = (key, build())
+            marks = (self.pos, self._n, len(self.axioms), len(self.side))
+            value = build()
+            if marks != (self.pos, self._n, len(self.axioms), len(self.side)):
+                raise RuntimeError(f"cached build of {key[0]!r} branched or made a fresh variable")
+            hit = self.memo[k] = (key, value)
         return hit[1]
 
     # numbers ----------------------------------------------------------------------
@@ -193,6 +203,20 @@ class SymArith:
         return True, False
 
 
+def term_key(x: Any) -> Any:
+    """A memo key's part: z3 terms by id, trajectories and pieces by their terms, plain
+    values by value, anything else by identity."""
+    if isinstance(x, z3.AstRef):
+        return x.get_id()
+    if x is None or isinstance(x, (str, int, bool)):
+        return x
+    if isinstance(x, Piece):
+        return ("piece", *(term_key(v) for v in (x.t0, x.t1, x.x, x.v, x.a)))
+    if isinstance(x, Trajectory):
+        return ("traj", term_key(x.x0), term_key(x.v0), *(term_key(v) for seg in x.segments for v in seg))
+    return ("id", id(x))
+
+
 @dataclass
 class PathResult:
     """One explored path: its choices, guards, axioms, side conditions and the outcome."""
@@ -213,11 +237,13 @@ class PathResult:
 
 
 def explore(run: Callable[[SymArith], Any], oracle: Oracle | None = None,
-            max_paths: int = 10_000, tag: str = "", exits: bool = True) -> list[PathResult]:
+            max_paths: int = 10_000, tag: str = "", exits: bool = True, memo: dict | None = None
+            ) -> list[PathResult]:
     """All paths of ``run`` (depth first over choice sequences).
 
     With an ``oracle`` a branch side that is unsatisfiable under the path condition is
     never entered, so every returned path is feasible unless the oracle said unknown.
+    ``memo``: shared by the runs (``SymArith.cached``).
     """
     out: list[PathResult] = []
     stack: list[list[bool]] = [[]]
@@ -225,7 +251,7 @@ def explore(run: Callable[[SymArith], Any], oracle: Oracle | None = None,
         if len(out) >= max_paths:
             raise RuntimeError(f"more than {max_paths} paths")
         prefix = stack.pop()
-        ar = SymArith(prefix, oracle, tag, exits)
+        ar = SymArith(prefix, oracle, tag, exits, memo)
         err: BaseException | None = None
         value = None
         try:
