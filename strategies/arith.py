@@ -42,14 +42,23 @@ def memoised(f: Callable[..., T]) -> Callable[..., T]:
     arguments (``Arith.cached``; defaults filled in, so that a call that spells one out
     meets one that does not); over numbers it is simply called."""
     sig = signature(f)
+    params = list(sig.parameters.values())[1:]
+    defaults = tuple(p.default for p in params)
+    # Positional calls (nearly all) take their key without ``inspect``: the key is the
+    # same as ``bind`` + ``apply_defaults`` would give.
+    plain = all(p.kind is p.POSITIONAL_OR_KEYWORD for p in params)
+    needed = sum(p.default is p.empty for p in params)
 
     @wraps(f)
     def build(ar: Any, *args: Any, **kw: Any) -> T:
         if ar.concrete:
             return f(ar, *args, **kw)
-        bound = sig.bind(ar, *args, **kw)
-        bound.apply_defaults()
-        key = (f.__qualname__, *list(bound.arguments.values())[1:])
+        if plain and not kw and needed <= len(args) <= len(params):
+            key = (f.__qualname__, *args, *defaults[len(args):])
+        else:
+            bound = sig.bind(ar, *args, **kw)
+            bound.apply_defaults()
+            key = (f.__qualname__, *list(bound.arguments.values())[1:])
         return ar.cached(key, lambda: f(ar, *args, **kw))
     return build
 

@@ -154,6 +154,30 @@ def test_instantiated_needs_a_proof_that_implies() -> None:
     assert rules.instantiated(solver, sar, strong, proved, untimed) == "unknown"
 
 
+def test_entails_is_and_or_reasoning_only() -> None:
+    """``rules.entails`` reads an implication off and/or structure: Room_ρ's form
+    (0 ≤ g − S ∧ D ≤ g − S, either order) entails apart's (0 ≤ g − S, either order), not
+    the other way; a disjunction entails only what each of its disjuncts does.  And
+    ``instantiated`` takes such an implication without a query only on the same interval."""
+    a, b, c, d = (z3.Bool(n) for n in "abcd")
+    assert rules.entails(z3.Or(z3.And(a, b), z3.And(c, d)), z3.Or(a, c))
+    assert not rules.entails(z3.Or(a, c), z3.Or(z3.And(a, b), z3.And(c, d)))
+    assert rules.entails(z3.And(a, b), a) and not rules.entails(a, z3.And(a, b))
+    assert not rules.entails(z3.Or(a, b), a)
+    sar = SymArith([])
+    gap = lambda t: 20 - t  # noqa: E731 - the gap of the two checks
+    strong = Check("gap.continuous", "outer:a~b", lambda _a, t: z3.And(0 <= gap(t), 2 <= gap(t)),
+                   interval=(z3.RealVal(0), z3.RealVal(10)), pair=("a", "b"), traffic="braking")
+    proved = rules.Finding("gap.continuous", ("cav.ramp_adjust",), SHAPE, "outer:a~b", "proved", 0.0)
+
+    def weak(hi: int) -> Check:
+        return Check("gap.continuous", "outer:a~b", lambda _a, t: 0 <= gap(t),
+                     interval=(z3.RealVal(0), z3.RealVal(hi)), pair=("a", "b"))
+
+    assert rules.instantiated(Solver([]), sar, strong, proved, weak(10)) == "unsat"
+    assert rules.instantiated(Solver([]), sar, strong, proved, weak(30)) == "sat"  # 20 - 25 < 0
+
+
 def test_closed_form_asserts_its_premise() -> None:
     """The closed form proves gap >= check_spacing.  With a spacing below S_safe (a
     negative plan margin) that is no proof of gap >= S_safe: refused, even where the

@@ -95,10 +95,12 @@ class Solver:
         whole = z3.And(*full)
         if any(z3.is_true(m.eval(whole, model_completion=True)) for m in self.models):
             return "sat"
-        r, _ = self.check(axioms_for(axioms, [cond], self.consts) + [cond], short=True)
+        r, m = self.check(axioms_for(axioms, [cond], self.consts) + [cond], short=True)
         if r == "unsat":
             return r
-        r, m = self.check(full, short=True)
+        if m is None or not z3.is_true(m.eval(whole, model_completion=True)):
+            # (a model of the slice that satisfies the whole path condition is a model of it)
+            r, m = self.check(full, short=True)
         if m is not None:
             self.models = [m, *self.models[:MODELS - 1]]
         return r
@@ -214,9 +216,16 @@ def hints(obligation: str, detail: str, traffic: str = "constant") -> set[str]:
 #: other way round — so every query form gets a short try before any gets a long one.
 ROUNDS = (500, 2_000)
 
+#: Obligations whose plan check alone (their hint slice) does not refute them, so that
+#: ``tiered`` tries the slice with the case logic's guards first: measured on shapes 28,
+#: 39 and 6, lane.end's hint slice was sat in 82 of 85 instances (x_merge needs the
+#: case's timing too), each a wasted query; for speed and actuation it refutes nearly all.
+RICH_FIRST = frozenset({"lane.end"})
+
 
 def tiered(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, viol: list[z3.BoolRef], hint: set[str],
-           extra_axioms: list[z3.BoolRef], defined: list[z3.BoolRef]) -> tuple[str, z3.ModelRef | None]:
+           extra_axioms: list[z3.BoolRef], defined: list[z3.BoolRef], rich_first: bool = False
+           ) -> tuple[str, z3.ModelRef | None]:
     """Slices of the path condition (reference's own check of the fact, then the case
     logic's guards too) and the whole of it (assuming ``defined``, the side conditions),
     in rounds of growing limits.  Unsat on a slice is final; a model is only ever
@@ -226,11 +235,13 @@ def tiered(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, viol: list[
     # With reference's own check of the fact at hand, the bare slice only adds a sat.
     slices = [g, sl.case_guards() + g] if g else [[], sl.case_guards()]
     queries = [sl.axioms_for(core + gs) + gs + extra_axioms for gs in slices]
+    if rich_first:
+        queries.reverse()
     r, m = "unknown", None
     for k, ms in enumerate(ROUNDS):
         # After the first round the richer slice goes first: z3 often refutes it at once
         # where the bare check of the fact runs into a step nlsat does not meter.
-        for hyps in list(queries if k == 0 else queries[::-1]):
+        for hyps in list(queries if k == 0 or rich_first else queries[::-1]):
             r = facts.refute(solver, hyps, viol, ms=ms)
             if r == "unsat":
                 return r, None

@@ -26,6 +26,7 @@ from mergeproof.strategies.params import DEFAULT, Params
 from mergeproof.strategies.plan import Plan, VehiclePlan
 
 from ..search import (
+    RICH_FIRST,
     RLIMIT_PER_MS,
     ROUNDS,
     Consts,
@@ -167,11 +168,10 @@ def discharge(controller: str | Controller, shape: Shape, dom: Domain | None = N
                     continue
                 seen_side.add(key)
                 t0 = time.perf_counter()
-                goal = [z3.Not(sc.cond)]
                 own = Facts(pr, [], side=False)  # a side condition may not assume itself
-                r, m = own.refute(solver, sl.axioms_for(goal), goal, short=True), None
-                if r != "unsat":
-                    r, m = full(solver, pr, own, [], goal, list(sc.pc))
+                # Under its own path condition at once: the definitions alone refuted 7 of
+                # 257 on shapes 28, 39, 80 and 12 (each condition rests on the guards before it).
+                r, m = full(solver, pr, own, [], [z3.Not(sc.cond)], list(sc.pc))
                 yield finish(controller, shape, dom, P, plan.path, "defined", f"{sc.what} in Eq {sc.eq}",
                              r, m, candidates(m, names) if m is not None else (),
                              time.perf_counter() - t0)
@@ -191,7 +191,7 @@ def discharge(controller: str | Controller, shape: Shape, dom: Domain | None = N
             hint = hints(chk.obligation, chk.detail, chk.traffic)
             if chk.interval is None:
                 r, m = tiered(solver, pr, facts, sl, [z3.Not(chk.holds(sar, None))], hint, sar.axioms,
-                              defined(pr))
+                              defined(pr), rich_first=chk.obligation in RICH_FIRST)
             else:
                 r, m = timed(solver, pr, facts, sl, vehicles, plan.order, chk, sar, hint, P, plan)
             names_t = names + (["t"] if chk.interval is not None else [])

@@ -106,8 +106,10 @@ def apart(ar: Arith, P: Params, a: VehiclePlan, b: VehiclePlan, t: Num) -> Bool:
     """a and b keep S_safe in one lane at t, whichever is ahead.  The two gaps sum to
     −(L_a + L_b) < 0, so by continuity two vehicles that stay apart never swap order:
     the obligation does not take the controller's word for the order in a lane."""
-    S = ar.num(P.S_safe)
-    return ar.or_(ar.le(S, gap(ar, P, a, b, t)), ar.le(S, gap(ar, P, b, a, t)))
+    # As 0 ≤ g − S_safe, the very conjunct of ``room`` (``strategies.shield.room_ok``),
+    # so that ``rules.instantiated`` sees Room_ρ ⇒ apart by its structure.
+    S, zero = ar.num(P.S_safe), ar.num(0)
+    return ar.or_(ar.le(zero, gap(ar, P, a, b, t) - S), ar.le(zero, gap(ar, P, b, a, t) - S))
 
 
 @memoised

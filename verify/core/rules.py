@@ -328,10 +328,38 @@ def instantiated(checker: Checker, sar: SymArith, strong: Check, proved: Finding
         t, goal = strong.interval[0], [z3.Not(weak.holds(sar, None))]
     else:
         return "unknown"
+    if weak.interval is not None and same_interval(strong, weak) and entails(strong.holds(sar, t),
+                                                                            weak.holds(sar, t)):
+        # Room_ρ's first conjunct is the gap's own 0 ≤ g − S_safe: the implication is
+        # and/or structure over the same terms on the same interval, no query needed
+        # (measured: 439 of the queries of shapes 28, 39, 80 and 12 were such).
+        return "unsat"
     premise = z3.Implies(z3.And(*interval_of(strong, t)), strong.holds(sar, t))
     # A short budget: the implication is structural when it holds (a few ms here); a
     # long try would only delay the ordinary search.
     return checker.check(sar.axioms + goal + [premise], short=True)[0]
+
+
+def same_interval(a: Check, b: Check) -> bool:
+    """The two timed checks' intervals are the same terms, with the same closedness."""
+    (alo, ahi), (blo, bhi) = a.interval, b.interval  # type: ignore[misc]
+    return (alo.eq(blo) and a.closed == b.closed
+            and (ahi is None and bhi is None or ahi is not None and bhi is not None and ahi.eq(bhi)))
+
+
+def entails(s: z3.BoolRef, w: z3.BoolRef) -> bool:
+    """s ⇒ w by and/or structure alone (sound, not complete): w is s itself; every
+    disjunct of s entails w; s entails every conjunct of w; s entails one disjunct of
+    w; or one conjunct of s entails w."""
+    if s.eq(w):
+        return True
+    if z3.is_or(s):
+        return all(entails(c, w) for c in s.children())
+    if z3.is_and(w):
+        return all(entails(s, c) for c in w.children())
+    if z3.is_or(w) and any(entails(s, c) for c in w.children()):
+        return True
+    return z3.is_and(s) and any(entails(c, w) for c in s.children())
 
 
 def in_domain(shape: Shape, dom: Domain, P: Params, values: dict[str, Fraction]) -> bool:

@@ -92,7 +92,13 @@ class SymArith:
     # numbers ----------------------------------------------------------------------
     def num(self, x: int | Fraction | str) -> z3.ArithRef:
         f = Fraction(x)
-        return z3.RealVal(f"{f.numerator}/{f.denominator}")
+        # The controller names the same constants on every run (measured: 47 thousand
+        # numerals for four shapes): one term per value, in the memo like any build.
+        k = ("num", f)
+        hit = self.memo.get(k)
+        if hit is None:
+            hit = self.memo[k] = (k, z3.RealVal(f"{f.numerator}/{f.denominator}"))
+        return hit[1]
 
     def fresh(self, name: str) -> z3.ArithRef:
         self._n += 1
@@ -141,7 +147,7 @@ class SymArith:
         return a > b
 
     def and_(self, *bs: Any) -> Any:
-        return z3.And(*[z3.BoolVal(b) if isinstance(b, bool) else b for b in bs]) if bs else z3.BoolVal(True)
+        return connective(z3.Z3_mk_and, bs) if bs else z3.BoolVal(True)
 
     def all_of(self, bs: Any) -> Any:
         return self.and_(*bs)
@@ -150,7 +156,7 @@ class SymArith:
         return self.or_(*bs)
 
     def or_(self, *bs: Any) -> Any:
-        return z3.Or(*[z3.BoolVal(b) if isinstance(b, bool) else b for b in bs]) if bs else z3.BoolVal(False)
+        return connective(z3.Z3_mk_or, bs) if bs else z3.BoolVal(False)
 
     def not_(self, b: Any) -> Any:
         return z3.Not(z3.BoolVal(b) if isinstance(b, bool) else b)
@@ -201,6 +207,16 @@ class SymArith:
         if self.oracle(z3.Not(b), self.axioms, self.guards) == "unsat":
             return True, True
         return True, False
+
+
+def connective(mk: Callable[..., Any], bs: tuple[Any, ...]) -> z3.BoolRef:
+    """``z3.And``/``z3.Or`` of Booleans (Python bools taken as z3's) through z3's C API:
+    z3's own wrapper re-checks and merges the sorts of every argument, a fifth of a
+    shape's exploration here.  A non-Boolean argument is refused by z3 itself."""
+    args = [z3.BoolVal(b) if isinstance(b, bool) else b for b in bs]
+    ctx = args[0].ctx
+    arr = (z3.Ast * len(args))(*[a.as_ast() for a in args])
+    return z3.BoolRef(mk(ctx.ref(), len(args), arr), ctx)
 
 
 def term_key(x: Any) -> Any:
