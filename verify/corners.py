@@ -70,7 +70,7 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
     solver.seed = seed
     names = state_names(shape)
     width = _ranges(shape, dom)
-    sel = SymArith([], tag="sel.")
+    sel = SymArith([], tag="sel.", fast=True)
     others = [v for v in (nb.pm1, nb.pp1) if v is not None]
     # A gap has no §3.2.1 vehicle to ask for: whether plan() takes it is re-checked exactly.
     select = None if nb.p is None else sel.axioms + [first_candidate(sel, P, nb.R, nb.p, others)]
@@ -81,7 +81,7 @@ def corners_shape(job: tuple[str, Shape, Domain, Params, int, int, int]) -> list
         if pr.error is not None:
             continue
         plan = pr.value
-        sar = SymArith([])
+        sar = SymArith([], fast=True)
         queries: list[tuple[str, str, str, bool, list[list[z3.BoolRef]], int | None]] = []
         ahead: list[tuple[str, str, str, bool, list[list[z3.BoolRef]], int | None]] = []
         for sc in pr.side:

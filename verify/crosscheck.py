@@ -15,7 +15,8 @@ through its own SMT-LIB parser:
 
 The unit of an instance's queries is every unsat answer z3 gave while that instance
 was being discharged (a superset of the ones its ``proved`` rests on: a closed-form
-try whose second half failed leaves an unsat that the status did not need).  Branch
+try whose second half failed leaves an unsat that the status did not need); one read
+off a stronger instance by structure alone asks nothing and rests on that one's.  Branch
 pruning during exploration (``coverage``) and the lemma proofs (``pair``, ``shield``)
 ask their own solvers and are not covered.
 
@@ -160,6 +161,12 @@ def check_shape(job: tuple[str, Shape, Domain, Params, int, int, int, frozenset[
     for f in discharge(controller, shape, dom, P, set(only) if only else None, timeout_ms,
                        (rec, paths)):  # type: ignore[arg-type]
         qs = rec.take()
+        if f.status == "proved" and not qs:
+            # Read off a stronger instance by structure alone (``rules.instantiated`` with
+            # ``rules.entails``: Room_ρ ⇒ apart on the same interval): it rests on that
+            # instance's queries — the braking one of its pair, discharged just before it.
+            qs = next((list(i.queries) for i in reversed(instances)
+                       if (i.path, i.detail, i.traffic) == (f.path, f.detail, "braking")), [])
         if f.status == "proved":
             instances.append(Instance(f.obligation, f.path, f.traffic, f.detail, qs))
     # Only the queries of proved instances, numbered anew in order of first use.

@@ -13,6 +13,7 @@ from mergeproof.strategies.params import DEFAULT, Params
 from mergeproof.strategies.state import Neighbourhood, Vehicle
 
 from .symbolic import SymArith
+from .terms import real
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,7 @@ def neighbourhood(shape: Shape, x: Callable[[str], Num], v: Callable[[str], Num]
 
 
 def symbolic_state(shape: Shape, dom: Domain, P: Params = DEFAULT) -> tuple[Neighbourhood, list[z3.BoolRef]]:
-    """z3 variables for the shape's vehicles and the domain constraints on them."""
-    nb = neighbourhood(shape, lambda n: z3.Real(f"{n}.x"), lambda n: z3.Real(f"{n}.v"))
-    return nb, conditions(SymArith([]), nb, dom, P)
+    """z3 variables (``terms.Term``: build on them with ``SymArith(..., fast=True)``) for the
+    shape's vehicles and the domain constraints on them."""
+    nb = neighbourhood(shape, lambda n: real(f"{n}.x"), lambda n: real(f"{n}.v"))
+    return nb, conditions(SymArith([], fast=True), nb, dom, P)

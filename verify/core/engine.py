@@ -43,6 +43,7 @@ from .domain import Domain, Shape, symbolic_state
 from .obligations import Check, checks, everyone
 from .rules import Facts, Finding, closed_cover, closed_form, finish, full, in_domain, instantiated
 from .symbolic import PathResult, SymArith, explore
+from .terms import real
 
 __all__ = ["RLIMIT_PER_MS", "ROUNDS", "Consts", "Finding", "Slicer", "Solver", "axioms_for", "candidates",
            "closed_form", "defined", "definitions", "discharge", "explore_shape", "fresh_context", "full",
@@ -69,7 +70,7 @@ def timed(solver: Solver, pr: PathResult, facts: Facts, sl: Slicer, vehicles: di
     """∃t in the check's interval violating it, refuted piece pair by piece pair: on each
     the gaps are quadratics in t, which keeps every query small.  The pieces of each
     trajectory cover [0, ∞), so every pair refuted refutes the whole interval."""
-    t = z3.Real("t")
+    t = real("t")
     lo, hi = chk.interval
     base = [t >= lo, t >= 0, z3.Not(chk.holds(sar, t))] + (
         [] if hi is None else [t <= hi] if chk.closed else [t < hi])
@@ -128,11 +129,11 @@ def explore_shape(controller: str | Controller, shape: Shape, dom: Domain, P: Pa
     nb, dom_cs = symbolic_state(shape, dom, P)
     solver = Solver(dom_cs, timeout_ms)
     paths = explore(lambda ar: decide_or_fallback(ar, P, nb, ctl), oracle=solver.oracle, exits=ctl.exits,
-                    memo=solver.terms)
+                    memo=solver.terms, fast=True)
     exits = [e for pr in paths for e in pr.exits]
     if exits:
         fb = explore(lambda ar: fallback_of(ar, P, nb.R, ctl), oracle=solver.oracle, tag="fb.",
-                     memo=solver.terms)
+                     memo=solver.terms, fast=True)
         for pr in fb:
             pr.extra["exits"] = exits
         paths += fb
@@ -157,7 +158,7 @@ def discharge(controller: str | Controller, shape: Shape, dom: Domain | None = N
         sl = Slicer(pr, solver.consts)
         # The obligations' own terms (and any fresh variables they need); the plan check's
         # terms, built during exploration, are found in the shape's memo.
-        sar = SymArith([], memo=solver.terms)
+        sar = SymArith([], memo=solver.terms, fast=True)
         facts = Facts(pr, sar.axioms)
         if only is None or "defined" in only:
             for sc in pr.side:

@@ -41,6 +41,7 @@ from .domain import Domain, Shape
 from .domain import conditions as domain_conditions
 from .obligations import Check
 from .symbolic import PathResult, SymArith
+from .terms import real
 
 
 @dataclass
@@ -322,7 +323,7 @@ def instantiated(checker: Checker, sar: SymArith, strong: Check, proved: Finding
     if weak.interval is not None:
         # The obligations' own t (``engine.timed``): a free variable here as there, and the
         # terms built at it for the strong instance's proof are built once.
-        t = z3.Real("t")
+        t = real("t")
         goal = interval_of(weak, t) + [z3.Not(weak.holds(sar, t))]
     elif strong.closed and strong.interval[1] is not None and strong.interval[0].eq(strong.interval[1]):
         t, goal = strong.interval[0], [z3.Not(weak.holds(sar, None))]

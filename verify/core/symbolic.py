@@ -18,6 +18,8 @@ from typing import Any
 import z3
 from mergeproof.strategies.kinematics import Piece, Trajectory
 
+from .terms import real, wrap
+
 #: Satisfiability of ``cond`` under fresh-variable axioms and the path's guards:
 #: "sat" | "unsat" | "unknown".  Only "unsat" prunes a branch side.
 Oracle = Callable[[z3.BoolRef, list[z3.BoolRef], list[z3.BoolRef]], str]
@@ -50,8 +52,14 @@ class SymArith:
     concrete = False
 
     def __init__(self, choices: list[bool], oracle: Oracle | None = None, tag: str = "",
-                 exits: bool = True, memo: dict | None = None) -> None:
+                 exits: bool = True, memo: dict | None = None, fast: bool = False) -> None:
         self.choices = list(choices)
+        # ``fast``: numerals, fresh variables and If-terms as ``terms.Term``, for states whose
+        # variables are Terms (``domain.symbolic_state``).  Not mixed with plain z3 terms:
+        # Python asks a subclass's reflected comparison first, so ``plain < Term`` would be
+        # built as ``Term > plain`` — the same relation, another term, and the lemmas that
+        # match terms syntactically (``pair``, ``shield``) build theirs from plain ones.
+        self.fast = fast
         self.pos = 0
         self.guards: list[z3.BoolRef] = []
         self.labels: list[str] = []
@@ -97,12 +105,14 @@ class SymArith:
         k = ("num", f)
         hit = self.memo.get(k)
         if hit is None:
-            hit = self.memo[k] = (k, z3.RealVal(f"{f.numerator}/{f.denominator}"))
+            v = z3.RealVal(f"{f.numerator}/{f.denominator}")
+            hit = self.memo[k] = (k, wrap(v) if self.fast else v)
         return hit[1]
 
     def fresh(self, name: str) -> z3.ArithRef:
         self._n += 1
-        return z3.Real(f"{self.tag}{name}!{self._n}")
+        name = f"{self.tag}{name}!{self._n}"
+        return real(name) if self.fast else z3.Real(name)
 
     def _const(self, e: Any) -> Fraction | None:
         e = z3.simplify(e) if z3.is_expr(e) else e
@@ -165,13 +175,17 @@ class SymArith:
         return z3.Implies(a, b)
 
     def ite(self, b: Any, x: Any, y: Any) -> Any:
-        return z3.If(b, x, y)
+        return self.numeric(z3.If(b, x, y))
 
     def min(self, a: Any, b: Any) -> Any:
-        return z3.If(a <= b, a, b)
+        return self.numeric(z3.If(a <= b, a, b))
 
     def max(self, a: Any, b: Any) -> Any:
-        return z3.If(b <= a, a, b)
+        return self.numeric(z3.If(b <= a, a, b))
+
+    def numeric(self, e: Any) -> Any:
+        """With ``fast``, a real term as a ``terms.Term``; else ``e``."""
+        return wrap(e) if self.fast and isinstance(e, z3.ArithRef) and e.is_real() else e
 
     def decide(self, b: Any, label: str) -> bool:
         b = z3.BoolVal(b) if isinstance(b, bool) else b
@@ -253,8 +267,8 @@ class PathResult:
 
 
 def explore(run: Callable[[SymArith], Any], oracle: Oracle | None = None,
-            max_paths: int = 10_000, tag: str = "", exits: bool = True, memo: dict | None = None
-            ) -> list[PathResult]:
+            max_paths: int = 10_000, tag: str = "", exits: bool = True, memo: dict | None = None,
+            fast: bool = False) -> list[PathResult]:
     """All paths of ``run`` (depth first over choice sequences).
 
     With an ``oracle`` a branch side that is unsatisfiable under the path condition is
@@ -267,7 +281,7 @@ def explore(run: Callable[[SymArith], Any], oracle: Oracle | None = None,
         if len(out) >= max_paths:
             raise RuntimeError(f"more than {max_paths} paths")
         prefix = stack.pop()
-        ar = SymArith(prefix, oracle, tag, exits, memo)
+        ar = SymArith(prefix, oracle, tag, exits, memo, fast)
         err: BaseException | None = None
         value = None
         try:
