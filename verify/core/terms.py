@@ -17,6 +17,27 @@ from typing import Any
 import z3
 
 
+def arithmetic(mk: Callable[..., Any], name: str, reflected: bool = False) -> Callable[[Term, Any], Any]:
+    """``Term.<name>``: ``mk`` of the two sides (the other one first if ``reflected``)."""
+    def op(self: Term, o: Any) -> Any:
+        b = self.other(o)
+        if b is None:
+            return getattr(z3.ArithRef, name)(self, o)
+        arr = (z3.Ast * 2)(*((b, self.ast) if reflected else (self.ast, b)))
+        return Term(mk(self.ctx.ref(), 2, arr), self.ctx)
+    return op
+
+
+def relation(mk: Callable[..., Any], name: str) -> Callable[[Term, Any], Any]:
+    """``Term.<name>``: the comparison ``mk`` of self and the other side."""
+    def op(self: Term, o: Any) -> Any:
+        b = self.other(o)
+        if b is None:
+            return getattr(z3.ArithRef, name)(self, o)
+        return z3.BoolRef(mk(self.ctx.ref(), self.ast, b), self.ctx)
+    return op
+
+
 class Term(z3.ArithRef):
     """A real-sorted z3 term (``wrap`` makes one) with fast + − × and comparisons."""
 
@@ -30,54 +51,21 @@ class Term(z3.ArithRef):
             return o.ast
         return None
 
-    def app(self, mk: Callable[..., Any], a: Any, b: Any) -> Term:
-        arr = (z3.Ast * 2)(a, b)
-        return Term(mk(self.ctx.ref(), 2, arr), self.ctx)
-
-    def __add__(self, o: Any) -> Any:
-        b = self.other(o)
-        return super().__add__(o) if b is None else self.app(z3.Z3_mk_add, self.ast, b)
-
-    def __radd__(self, o: Any) -> Any:
-        b = self.other(o)
-        return super().__radd__(o) if b is None else self.app(z3.Z3_mk_add, b, self.ast)
-
-    def __sub__(self, o: Any) -> Any:
-        b = self.other(o)
-        return super().__sub__(o) if b is None else self.app(z3.Z3_mk_sub, self.ast, b)
-
-    def __rsub__(self, o: Any) -> Any:
-        b = self.other(o)
-        return super().__rsub__(o) if b is None else self.app(z3.Z3_mk_sub, b, self.ast)
-
-    def __mul__(self, o: Any) -> Any:
-        b = self.other(o)
-        return super().__mul__(o) if b is None else self.app(z3.Z3_mk_mul, self.ast, b)
-
-    def __rmul__(self, o: Any) -> Any:
-        b = self.other(o)
-        return super().__rmul__(o) if b is None else self.app(z3.Z3_mk_mul, b, self.ast)
+    __add__ = arithmetic(z3.Z3_mk_add, "__add__")
+    __radd__ = arithmetic(z3.Z3_mk_add, "__radd__", reflected=True)
+    __sub__ = arithmetic(z3.Z3_mk_sub, "__sub__")
+    __rsub__ = arithmetic(z3.Z3_mk_sub, "__rsub__", reflected=True)
+    __mul__ = arithmetic(z3.Z3_mk_mul, "__mul__")
+    __rmul__ = arithmetic(z3.Z3_mk_mul, "__rmul__", reflected=True)
+    __le__ = relation(z3.Z3_mk_le, "__le__")
+    __lt__ = relation(z3.Z3_mk_lt, "__lt__")
+    __ge__ = relation(z3.Z3_mk_ge, "__ge__")
+    __gt__ = relation(z3.Z3_mk_gt, "__gt__")
 
     def __neg__(self) -> Term:
         return Term(z3.Z3_mk_unary_minus(self.ctx.ref(), self.ast), self.ctx)
 
-    def compare(self, mk: Callable[..., Any], o: Any, fallback: Callable[[Any], Any]) -> Any:
-        b = self.other(o)
-        return fallback(o) if b is None else z3.BoolRef(mk(self.ctx.ref(), self.ast, b), self.ctx)
-
-    def __le__(self, o: Any) -> Any:
-        return self.compare(z3.Z3_mk_le, o, super().__le__)
-
-    def __lt__(self, o: Any) -> Any:
-        return self.compare(z3.Z3_mk_lt, o, super().__lt__)
-
-    def __ge__(self, o: Any) -> Any:
-        return self.compare(z3.Z3_mk_ge, o, super().__ge__)
-
-    def __gt__(self, o: Any) -> Any:
-        return self.compare(z3.Z3_mk_gt, o, super().__gt__)
-
-    # z3's ArithRef defines these; a subclass that overrides comparisons must keep them.
+    # A class that defines comparisons must name these again to keep z3's.
     __eq__ = z3.ArithRef.__eq__
     __ne__ = z3.ArithRef.__ne__
     __hash__ = z3.ArithRef.__hash__
