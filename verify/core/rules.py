@@ -40,7 +40,7 @@ from . import recheck
 from .domain import Domain, Shape
 from .domain import conditions as domain_conditions
 from .obligations import Check
-from .symbolic import PathResult, SymArith
+from .symbolic import PathResult, SymArith, term_key
 from .terms import real
 
 
@@ -196,8 +196,11 @@ def closed_form(checker: Checker, pr: PathResult, facts: Facts, sl: Slices, plan
     if span is None:
         return "unknown", None
     lo, hi = span
+    # By terms, not identity: the shape's memo may hand back the windows built for an
+    # equal trajectory of another path, whose pieces are other objects with these terms.
+    want = (term_key(pl), term_key(pf))
     window = next(((c0, c1, empty) for wl, wf, c0, c1, empty in windows(sar, lv.traj, fv.traj, lo, hi)
-                   if wl is pl and wf is pf), None)
+                   if (term_key(wl), term_key(wf)) == want), None)
     if window is None:
         return "unknown", None
     c0, c1, empty = window
@@ -333,7 +336,7 @@ def instantiated(checker: Checker, sar: SymArith, strong: Check, proved: Finding
                                                                             weak.holds(sar, t)):
         # Room_ρ's first conjunct is the gap's own 0 ≤ g − S_safe: the implication is
         # and/or structure over the same terms on the same interval, no query needed
-        # (measured: 439 of the queries of shapes 28, 39, 80 and 12 were such).
+        # (measured: 205 of the 439 instantiation queries of shapes 28, 39, 80 and 12).
         return "unsat"
     premise = z3.Implies(z3.And(*interval_of(strong, t)), strong.holds(sar, t))
     # A short budget: the implication is structural when it holds (a few ms here); a

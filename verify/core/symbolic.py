@@ -102,7 +102,7 @@ class SymArith:
         f = Fraction(x)
         # The controller names the same constants on every run (measured: 47 thousand
         # numerals for four shapes): one term per value, in the memo like any build.
-        k = ("num", f)
+        k = ("num", f, self.fast)  # a shared memo must not hand a plain term to a fast arithmetic
         hit = self.memo.get(k)
         if hit is None:
             v = z3.RealVal(f"{f.numerator}/{f.denominator}")
